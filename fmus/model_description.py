@@ -1,0 +1,139 @@
+"""Complete the modelDescription.xml that pythonfmu writes, from the adapters' own declarations.
+
+pythonfmu writes a bare description. After each build this adds, from the same :class:`Var` list
+the adapter registers: ``UnitDefinitions`` (SI base-unit exponents), each variable's unit and
+min/max, the output dependencies and ``InitialUnknowns`` in ``ModelStructure`` (a state output
+depends on no input), ``needsExecutionTool="false"`` and the model description. One source of
+truth: the XML cannot drift from the adapter.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+from xml.dom.minidom import parseString
+from xml.etree import ElementTree as ET
+
+from kneecosim.fmus.base import DIMENSIONLESS, BlockAdapter
+
+#: SI base-unit exponents of every unit the adapters use (FMI 2.0 BaseUnit attributes).
+UNITS: dict[str, dict[str, int]] = {
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "rad/s3": {"rad": 1, "s": -3},
+    "s": {"s": 1},
+    "1/s": {"s": -1},
+    "Hz": {"s": -1},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "kg": {"kg": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N/m": {"kg": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "A": {"A": 1},
+    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+    "mV": {"kg": 1, "m": 2, "s": -3, "A": -1},
+    "W": {"kg": 1, "m": 2, "s": -3},
+}
+_FACTORS = {"mV": 1e-3}
+DIMENSIONLESS_UNIT = DIMENSIONLESS
+
+
+def _unit_definitions(used: list[str]) -> ET.Element:
+    defs = ET.Element("UnitDefinitions")
+    for name in used:
+        unit = ET.SubElement(defs, "Unit", name=name)
+        attrs = {k: str(v) for k, v in UNITS.get(name, {}).items()}
+        if name in _FACTORS:
+            attrs["factor"] = repr(_FACTORS[name])
+        ET.SubElement(unit, "BaseUnit", attrs)
+    return defs
+
+
+def complete_description(xml_text: bytes, adapter: type[BlockAdapter]) -> bytes:
+    """Return the completed modelDescription.xml for an adapter class."""
+    root = ET.fromstring(xml_text)
+    for elem in root.iter():  # drop pythonfmu's indentation so the output pretty-prints cleanly
+        if elem.text is not None and not elem.text.strip():
+            elem.text = None
+        if elem.tail is not None and not elem.tail.strip():
+            elem.tail = None
+    declared = {v.name: v for v in adapter.VARIABLES}
+    if adapter.MODEL_DESCRIPTION:
+        root.set("description", adapter.MODEL_DESCRIPTION)
+    cs = root.find("CoSimulation")
+    if cs is not None:
+        cs.set("needsExecutionTool", "false")
+    used_units: list[str] = []
+    for v in adapter.VARIABLES:
+        if v.kind == "real" and v.unit not in used_units:
+            if v.unit not in UNITS and v.unit != DIMENSIONLESS:
+                raise ValueError(f"{adapter.__name__}.{v.name}: unit '{v.unit}' is not in UNITS")
+            used_units.append(v.unit)
+    # UnitDefinitions go right after the (optional) LogCategories, before DefaultExperiment.
+    children = list(root)
+    position = 0
+    for i, child in enumerate(children):
+        if child.tag in ("CoSimulation", "ModelExchange"):
+            position = i + 1
+    root.insert(position, _unit_definitions(used_units))
+
+    index: dict[str, int] = {}
+    variables = root.find("ModelVariables")
+    assert variables is not None
+    for i, sv in enumerate(variables.findall("ScalarVariable"), start=1):
+        name = sv.get("name", "")
+        index[name] = i
+        var = declared.get(name)
+        if var is None:
+            continue
+        if var.description:
+            sv.set("description", var.description)
+        typed = sv[0]
+        if var.kind == "real":
+            typed.set("unit", var.unit)
+            if var.min is not None:
+                typed.set("min", repr(float(var.min)))
+            if var.max is not None:
+                typed.set("max", repr(float(var.max)))
+
+    structure = root.find("ModelStructure")
+    if structure is not None:
+        root.remove(structure)
+    structure = ET.SubElement(root, "ModelStructure")
+    outputs = [v for v in adapter.VARIABLES if v.causality == "output"]
+    if outputs:
+        outs = ET.SubElement(structure, "Outputs")
+        inits = ET.SubElement(structure, "InitialUnknowns")
+        for v in outputs:
+            deps = " ".join(str(index[d]) for d in v.depends_on)
+            attrs = {"index": str(index[v.name]), "dependencies": deps}
+            if deps:
+                attrs["dependenciesKind"] = " ".join("dependent" for _ in v.depends_on)
+            ET.SubElement(outs, "Unknown", attrs)
+            ET.SubElement(inits, "Unknown", {"index": str(index[v.name])})  # depends on all
+    return parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(
+        indent="  ", encoding="UTF-8"
+    )
+
+
+def postprocess_fmu(fmu_path: Path, adapter: type[BlockAdapter]) -> None:
+    """Rewrite modelDescription.xml inside a built FMU archive."""
+    with tempfile.TemporaryDirectory(prefix="kneecosim_md_") as tmp:
+        rewritten = Path(tmp) / fmu_path.name
+        with (
+            zipfile.ZipFile(fmu_path) as src,
+            zipfile.ZipFile(rewritten, "w", zipfile.ZIP_DEFLATED) as dst,
+        ):
+            for item in src.infolist():
+                data = src.read(item.filename)
+                if item.filename == "modelDescription.xml":
+                    data = complete_description(data, adapter)
+                dst.writestr(item, data)
+        shutil.move(str(rewritten), fmu_path)

@@ -1,0 +1,1 @@
+"""Physics and control laws of kneecosim (no FMI here). Equations cite ../shared/MODELS.md."""

@@ -1,0 +1,1 @@
+"""FMI master algorithm, scenario loading, recording and CLI. Knows FMI, not knees."""

@@ -1,0 +1,154 @@
+"""``kneecosim`` command line: build the FMUs, run scenarios, and the commands other modules add.
+
+Exit status: 0 success, 1 a run failed (results kept), 2 bad input (one line on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from pathlib import Path
+from typing import Any
+
+from kneecosim import __version__
+from kneecosim.orchestration.scenario import ScenarioError, load_scenario, parse_override
+
+#: Modules under kneecosim.orchestration that add sub-commands with ``register(subparsers)``.
+COMMAND_MODULES: list[str] = []
+
+
+class UsageError(Exception):
+    """Bad input from the user: printed as one line, exit status 2."""
+
+
+def fmu_resolver(build_dir: Path | None = None, force: bool = False):
+    """Resolve a kneecosim FMU name to a built FMU, building it when missing or stale."""
+    from kneecosim.fmus.build import ADAPTERS, build_fmu
+
+    def resolve(name: str) -> Path:
+        if name not in ADAPTERS:
+            raise ScenarioError(
+                f"unknown FMU '{name}': not a kneecosim FMU ({', '.join(sorted(ADAPTERS))}) "
+                "and not a path to a .fmu file"
+            )
+        return build_fmu(name, build_dir, force)
+
+    return resolve
+
+
+def _cmd_build(args: argparse.Namespace) -> int:
+    from kneecosim.fmus.build import ADAPTERS, build_all
+
+    names = args.names or sorted(ADAPTERS)
+    unknown = [n for n in names if n not in ADAPTERS]
+    if unknown:
+        raise UsageError(
+            f"unknown FMU(s) {', '.join(unknown)} (known: {', '.join(sorted(ADAPTERS))})"
+        )
+    for path in build_all(names, args.build_dir, args.force):
+        print(path)
+    return 0
+
+
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    overrides: dict[str, Any] = {}
+    for item in items:
+        instance, variable, value = parse_override(item)
+        overrides[f"{instance}.{variable}"] = value
+    return overrides
+
+
+def load_any(path: Path):
+    """A scenario from TOML (or, when registered, another format by extension)."""
+    loader = SCENARIO_LOADERS.get(path.suffix.lower())
+    if loader is None:
+        raise UsageError(
+            f"{path}: unsupported scenario format '{path.suffix}' "
+            f"(supported: {', '.join(sorted(SCENARIO_LOADERS))})"
+        )
+    return loader(path)
+
+
+SCENARIO_LOADERS: dict[str, Any] = {".toml": load_scenario}
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from kneecosim.orchestration.runner import run_scenario
+
+    scenario = load_any(Path(args.scenario))
+    if args.stop_time is not None:
+        if args.stop_time <= scenario.start_time:
+            raise UsageError(
+                f"--stop-time {args.stop_time} must be after the start time {scenario.start_time}"
+            )
+        scenario.stop_time = args.stop_time
+    overrides = parse_overrides(args.set or [])
+    out = Path(args.out) if args.out else Path("runs") / scenario.name
+    summary = run_scenario(
+        scenario,
+        out,
+        fmu_resolver(args.build_dir),
+        overrides,
+        progress=not args.quiet and sys.stderr.isatty(),
+    )
+    status = summary["status"]
+    print(f"{scenario.name}: {status} ({summary.get('message', '')}); results in {out}")
+    for case in summary.get("cases", [summary]):
+        for crit in case.get("criteria", []):
+            mark = "PASS" if crit["passed"] else "FAIL"
+            value = crit["value"]
+            shown = f"{value:.4g}" if isinstance(value, float) else str(value)
+            prefix = f"[{case['case']}] " if "case" in case else ""
+            print(f"  {mark} {prefix}{crit['label']}: {shown}")
+    return 0 if status == "ok" else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="kneecosim", description="FMI co-simulation of knee movement restoration."
+    )
+    parser.add_argument("--version", action="version", version=f"kneecosim {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("build", help="build the kneecosim FMUs (only those out of date)")
+    p.add_argument("names", nargs="*", help="FMU names (default: all)")
+    p.add_argument("--build-dir", type=Path, default=None, help="where to put the .fmu files")
+    p.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    p.set_defaults(func=_cmd_build)
+
+    p = sub.add_parser("run", help="run a co-simulation scenario")
+    p.add_argument("scenario", help="scenario file (.toml)")
+    p.add_argument("--out", help="output folder (default: runs/<scenario>)")
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="INSTANCE.VARIABLE=VALUE",
+        help="override a start value (repeatable)",
+    )
+    p.add_argument("--stop-time", type=float, default=None, help="simulated stop time, s")
+    p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_run)
+
+    for name in COMMAND_MODULES:
+        importlib.import_module(f"kneecosim.orchestration.{name}").register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ScenarioError, UsageError, KeyError) as exc:
+        message = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
+        print(f"kneecosim: error: {message}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("kneecosim: interrupted", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
