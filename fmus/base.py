@@ -8,10 +8,13 @@ the two cannot drift. Physics stays in ``kneecosim.models``; an adapter holds st
 
 from __future__ import annotations
 
+import copy
+import json
 import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+import numpy as np
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.fmi2slave import Fmi2Slave
 from pythonfmu.variables import Boolean, Integer, Real, String
@@ -90,6 +93,8 @@ class BlockAdapter(Fmi2Slave):
         for var in self.VARIABLES:
             setattr(self, var.name, var.start)
             self.register_variable(_pythonfmu_variable(var))
+        self._initialized = False
+        self._setup_key: tuple[Any, ...] = ()
         self._outputs = tuple(v.name for v in self.VARIABLES if v.causality == "output")
         self._inputs = tuple(v.name for v in self.VARIABLES if v.causality == "input")
 
@@ -124,6 +129,7 @@ class BlockAdapter(Fmi2Slave):
     def exit_initialization_mode(self) -> None:
         try:
             self.setup()
+            self._initialized, self._setup_key = True, self._parameter_key()
             self.initial_outputs()
         except Exception as exc:
             self._fail("exitInitializationMode", exc)
@@ -138,18 +144,103 @@ class BlockAdapter(Fmi2Slave):
         return True
 
     # -- whole-state save and restore (FMI get/set FMU state) -------------------------------
+    # pythonfmu keeps the dict returned here as the fmi2FMUstate and hands the same object back
+    # to every fmi2SetFMUstate, so both directions deep-copy: neither the live block nor a later
+    # restore may mutate a saved state. ``__initialized__`` lets a state (e.g. deserialised in
+    # another process) be set into an instance whose model objects were never built, or were
+    # built from other parameters: setup() runs again before the internal state is restored.
+    def _parameter_key(self) -> tuple[Any, ...]:
+        return tuple(getattr(self, v.name) for v in self.VARIABLES if v.causality == "parameter")
+
     def _get_fmu_state(self) -> dict[str, Any]:
-        state = {v.name: getattr(self, v.name) for v in self.VARIABLES}
-        state["__internal__"] = self.internal_state()
+        state: dict[str, Any] = {v.name: getattr(self, v.name) for v in self.VARIABLES}
+        state["__initialized__"] = self._initialized
+        state["__internal__"] = copy.deepcopy(self.internal_state()) if self._initialized else {}
         return state
 
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        state = copy.deepcopy(state)
         for var in self.VARIABLES:
             if var.name in state:
                 setattr(self, var.name, state[var.name])
+        if not state.get("__initialized__", True):
+            return
+        if not self._initialized or self._setup_key != self._parameter_key():
+            self.setup()
+            self._initialized, self._setup_key = True, self._parameter_key()
         self.restore_internal_state(state.get("__internal__", {}))
+
+    @staticmethod
+    def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
+        """fmi2SerializeFMUstate: exact JSON (floats by repr; numpy arrays and tuples tagged)."""
+        return json.dumps(encode_state(state), allow_nan=True).encode("utf-8")
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes) -> dict[str, Any]:
+        return decode_state(json.loads(data.decode("utf-8")))
 
 
 def finite(*values: float) -> bool:
     """True when every value is a finite float (the adapters' sensor-input check)."""
     return all(isinstance(v, (int, float)) and math.isfinite(v) for v in values)
+
+
+def dataclass_from_vars(adapter: Any, cls: type, **extra: Any) -> Any:
+    """Build a parameter dataclass from the adapter's same-named variables (plus ``extra``)."""
+    from dataclasses import fields
+
+    values = {f.name: getattr(adapter, f.name) for f in fields(cls) if hasattr(adapter, f.name)}
+    values.update(extra)
+    return cls(**values)
+
+
+_TAG = "__kneecosim_type__"
+
+
+def encode_state(obj: Any) -> Any:
+    """A JSON-able image of an FMU state that :func:`decode_state` turns back bit-identically.
+
+    Python floats go through JSON by ``repr`` (exact, NaN and infinities included); numpy arrays
+    and scalars keep their dtype and shape, tuples stay tuples, non-string dict keys survive.
+    """
+    if obj is None or isinstance(obj, (bool, int, float, str)):
+        return obj
+    if isinstance(obj, np.ndarray):
+        return {
+            _TAG: "ndarray",
+            "dtype": obj.dtype.str,
+            "shape": list(obj.shape),
+            "data": [encode_state(x) for x in obj.ravel().tolist()],
+        }
+    if isinstance(obj, np.generic):
+        return {_TAG: "npscalar", "dtype": obj.dtype.str, "value": obj.item()}
+    if isinstance(obj, tuple):
+        return {_TAG: "tuple", "items": [encode_state(x) for x in obj]}
+    if isinstance(obj, list):
+        return [encode_state(x) for x in obj]
+    if isinstance(obj, dict):
+        if all(isinstance(k, str) for k in obj) and _TAG not in obj:
+            return {k: encode_state(v) for k, v in obj.items()}
+        return {_TAG: "dict", "items": [[encode_state(k), encode_state(v)] for k, v in obj.items()]}
+    raise TypeError(f"FMU state: cannot serialise a {type(obj).__name__} ({obj!r:.80})")
+
+
+def decode_state(obj: Any) -> Any:
+    """Inverse of :func:`encode_state`."""
+    if isinstance(obj, list):
+        return [decode_state(x) for x in obj]
+    if not isinstance(obj, dict):
+        return obj
+    kind = obj.get(_TAG)
+    if kind is None:
+        return {k: decode_state(v) for k, v in obj.items()}
+    if kind == "ndarray":
+        flat = np.array(obj["data"], dtype=np.dtype(obj["dtype"]))
+        return flat.reshape(obj["shape"])
+    if kind == "npscalar":
+        return np.dtype(obj["dtype"]).type(obj["value"])
+    if kind == "tuple":
+        return tuple(decode_state(x) for x in obj["items"])
+    if kind == "dict":
+        return {decode_state(k): decode_state(v) for k, v in obj["items"]}
+    raise ValueError(f"FMU state: unknown tagged value {kind!r}")

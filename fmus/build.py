@@ -31,6 +31,10 @@ SOURCE_DIRS = {
 #: FMU name -> "module:Class" of its adapter (modules under kneecosim.fmus).
 ADAPTERS: dict[str, str] = {
     "KneeJoint": "knee_joint:KneeJoint",
+    "DemarQuadriceps": "demar_quadriceps:DemarQuadriceps",
+    "FesController": "fes_controller:FesController",
+    "Reference": "reference:Reference",
+    "Stimulator": "stimulator:Stimulator",
 }
 
 BUILD_OPTIONS = dict(

@@ -8,7 +8,9 @@ and value buffers), which keeps the master's overhead per call small.
 from __future__ import annotations
 
 import ctypes
+import importlib
 import shutil
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,6 +32,17 @@ INTEGER_TYPES = (
     "UInt32",
     "Int64",
     "UInt64",
+)
+
+
+MAX_MESSAGES = 200  # logger messages kept per instance
+_FAULT_PREFIXES = ("[Discard]", "[Error]", "[Fatal]")
+#: pythonfmu's log categories for non-OK statuses (pythonfmu.Fmi2Slave.log_categories).
+PYTHONFMU_FAULT_CATEGORIES = (
+    "logStatusWarning",
+    "logStatusDiscard",
+    "logStatusError",
+    "logStatusFatal",
 )
 
 
@@ -137,6 +150,28 @@ class FmuFile:
         return [d for d in deps if self.variables.get(d) and self.variables[d].causality == "input"]
 
 
+_PYTHONFMU_KEEPALIVE: list[dict] = []
+
+
+def _balance_pythonfmu_refcount(unzipdir: str) -> None:
+    """Work around pythonfmu's loader, which drops one reference to its entry module's
+    ``__dict__`` per instantiation (a borrowed reference released). The second instance of the
+    same FMU in one process then crashes it. Importing the entry module here and holding one
+    extra reference to its ``__dict__`` per instance keeps the count balanced.
+    """
+    resources = Path(unzipdir, "resources")
+    marker = resources / "slavemodule.txt"
+    if not marker.exists():
+        return
+    name = marker.read_text().strip()
+    module = sys.modules.get(name)
+    if module is None:
+        if str(resources) not in sys.path:
+            sys.path.insert(0, str(resources))
+        module = importlib.import_module(name)
+    _PYTHONFMU_KEEPALIVE.append(module.__dict__)
+
+
 class Slave:
     """One instantiated co-simulation FMU with fast, status-checked access."""
 
@@ -144,7 +179,9 @@ class Slave:
         self.fmu = fmu
         self.name = instance_name
         self.messages: list[str] = []
+        self.worst_status = FMI_OK  # worst status an FMI call returned (decides how to free)
         unzipdir = fmu.unzip()
+        _balance_pythonfmu_refcount(unzipdir)
         kwargs = dict(
             guid=fmu.description.guid,
             unzipDirectory=unzipdir,
@@ -156,7 +193,7 @@ class Slave:
             from fmpy.fmi3 import FMU3Slave
 
             self._slave = FMU3Slave(**kwargs)
-            self._slave.instantiate(logMessage=self._fmi3_logger)
+            self._instantiate(loggingOn=True, logMessage=self._fmi3_logger)
         else:
             from fmpy.fmi2 import (
                 FMU2Slave,
@@ -178,7 +215,11 @@ class Slave:
             except Exception:  # noqa: BLE001 - unformatted messages are still messages
                 pass
             self._callbacks = callbacks
-            self._slave.instantiate(callbacks=callbacks)
+            # loggingOn: without it pythonfmu forwards no message at all, not even the Fatal one.
+            self._instantiate(callbacks=callbacks, loggingOn=True)
+            if (fmu.description.generationTool or "").startswith("PythonFMU"):
+                # Keep its OK-level chatter out; "" is the category of pythonfmu's own errors.
+                self._slave.setDebugLogging(True, [*PYTHONFMU_FAULT_CATEGORIES, ""])
             fns = self._slave._functions
             self._component = self._slave.component
             self._get_real = fns["fmi2GetReal"]
@@ -186,27 +227,49 @@ class Slave:
             self._do_step = fns["fmi2DoStep"]
         self._freed = False
 
+    def _instantiate(self, **kwargs: Any) -> None:
+        try:
+            self._slave.instantiate(**kwargs)
+        except Exception as exc:  # noqa: BLE001 - fmpy raises a bare Exception
+            detail = self.fault_message()
+            raise RuntimeError(f"{exc}{': ' + detail if detail else ''}") from None
+
     # -- logging ---------------------------------------------------------------------------
-    def _fmi2_logger(self, component, instance, status, category, message) -> None:
-        text = message.decode("utf-8", "replace") if message else ""
+    def _log(self, status: int, message: bytes | None) -> None:
+        text = message.decode("utf-8", "replace").strip() if message else ""
         self.messages.append(f"[{STATUS_NAMES.get(status, status)}] {text}")
+        if len(self.messages) > MAX_MESSAGES:  # a chatty FMU must not fill the memory
+            del self.messages[: MAX_MESSAGES // 2]
+
+    def _fmi2_logger(self, component, instance, status, category, message) -> None:
+        self._log(status, message)
 
     def _fmi3_logger(self, env, status, category, message) -> None:
-        text = message.decode("utf-8", "replace") if message else ""
-        self.messages.append(f"[{STATUS_NAMES.get(status, status)}] {text}")
+        self._log(status, message)
 
     def last_message(self) -> str:
         return self.messages[-1] if self.messages else ""
 
+    def fault_message(self) -> str:
+        """The FMU's newest Discard/Error/Fatal message (else its newest message), one line."""
+        for text in reversed(self.messages):
+            if text.startswith(_FAULT_PREFIXES):
+                break
+        else:
+            text = self.last_message()
+        return " ".join(text.split())
+
     def _check(self, call: str, status: int) -> None:
         if status > FMI_WARNING:
-            raise FmiError(self.name, call, status, self.last_message())
+            self.worst_status = max(self.worst_status, status)
+            raise FmiError(self.name, call, status, self.fault_message())
 
     def _guard(self, call: str, fn, *args):
         try:
             return fn(*args)
         except fmpy.fmi1.FMICallException as exc:
-            raise FmiError(self.name, call, exc.status, self.last_message()) from None
+            self.worst_status = max(self.worst_status, exc.status)
+            raise FmiError(self.name, call, exc.status, self.fault_message()) from None
 
     # -- life cycle ------------------------------------------------------------------------
     def setup(self, start_time: float, stop_time: float) -> None:
@@ -226,11 +289,20 @@ class Slave:
         self._guard("exitInitializationMode", self._slave.exitInitializationMode)
 
     def free(self) -> None:
+        """Terminate and free the instance, as far as the FMI state machine allows.
+
+        After Error only fmi2FreeInstance is allowed; after Fatal no call at all (FMI 2.0
+        section 2.1.3), so such an instance is left to the end of the process. (pythonfmu has
+        already released the Python object then; freeing it again would touch freed memory.)
+        """
         if self._freed:
             return
         self._freed = True
+        if self.worst_status >= FMI_FATAL:
+            return
         try:
-            self._slave.terminate()
+            if self.worst_status < FMI_ERROR:
+                self._slave.terminate()
         except Exception:  # noqa: BLE001 - freeing must go on whatever the FMU says
             pass
         try:

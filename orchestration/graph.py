@@ -2,10 +2,10 @@
 
 An edge ``a -> b`` exists when an output of ``a`` drives an input of ``b``. Gauss–Seidel steps a
 component after the components that feed it wherever the graph allows; a cycle (a feedback loop
-through states, e.g. muscle <-> knee) is broken at the component declared first in the scenario
-among those with the fewest unplaced sources. A cycle made only of *direct-feedthrough* paths
-(output depends on input within the same instant, per the FMUs' ModelStructure) is an algebraic
-loop, which a fixed-step master cannot resolve: it is reported, never silently stepped.
+through states, e.g. muscle <-> knee) is broken at the component declared first in the scenario,
+so the declaration order is the user's say in where the loop is cut. A cycle made only of
+*direct-feedthrough* paths (output depends on input within the same instant, per the FMUs'
+ModelStructure) is an algebraic loop, which a fixed-step master cannot resolve: it is reported, never silently stepped.
 """
 
 from __future__ import annotations
@@ -93,10 +93,7 @@ def stepping_order(
     remaining = list(declared)
     while remaining:
         ready = [n for n in remaining if not (preds[n] - set(placed))]
-        if ready:
-            pick = ready[0]
-        else:
-            pick = min(remaining, key=lambda n: (len(preds[n] - set(placed)), declared.index(n)))
+        pick = ready[0] if ready else remaining[0]  # a loop: break it at the first declared
         placed.append(pick)
         remaining.remove(pick)
     return [components[name] for name in placed]

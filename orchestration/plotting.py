@@ -38,13 +38,13 @@ def plot_runs(layout: dict[str, Any], runs: list[tuple[str, Arrays]], path: Path
             for i, (sig, lab, sc) in enumerate(zip(signals, labels, scales)):
                 if sig not in data:
                     continue
-                style = styles[i] if i < len(styles) and styles[i] else "-"
                 shared = panel.get("shared", [])  # signals equal in every run: draw once
+                default = "k--" if sig in shared else "-"
+                style = styles[i] if i < len(styles) and styles[i] else default
                 if multi and sig in shared and r > 0:
                     continue
                 name = lab if not multi or sig in shared else f"{lab} ({run_label})"
-                kwargs = {"color": "k", "lw": 1.0} if sig in shared else {"lw": 1.2}
-                ax.plot(t, data[sig] * sc, style, label=name, **kwargs)
+                ax.plot(t, data[sig] * sc, style, label=name, lw=1.0 if sig in shared else 1.2)
         ax.set_ylabel(panel.get("ylabel", ""))
         if "ylim" in panel:
             ax.set_ylim(*panel["ylim"])

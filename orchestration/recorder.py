@@ -66,4 +66,4 @@ def _clean(value: Any) -> Any:
 
 def write_summary(path: Path, summary: dict[str, Any]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(_clean(summary), indent=2, sort_keys=False) + "\n")
+    path.write_text(json.dumps(_clean(summary), indent=2, default=str) + "\n")

@@ -1,0 +1,170 @@
+"""FesController FMU: IOFL + MPC or pole placement choosing the stimulation ([FES] section 3)."""
+
+from __future__ import annotations
+
+import math
+
+from kneecosim.fmus.base import BlockAdapter, Var, dataclass_from_vars
+from kneecosim.models.fes_controller import FesControlLaw
+from kneecosim.models.parameters import (
+    DEFAULT_DEMAR,
+    DEFAULT_GEOMETRY,
+    DEFAULT_MPC,
+    DEFAULT_POLE_PLACEMENT,
+    DEFAULT_STIMULATION,
+    FES_HEALTHY,
+    DemarParams,
+    KneeParams,
+    MpcParams,
+    PolePlacementParams,
+    QuadricepsGeometry,
+    StimulationParams,
+)
+
+_K, _D, _G, _S, _M = FES_HEALTHY, DEFAULT_DEMAR, DEFAULT_GEOMETRY, DEFAULT_STIMULATION, DEFAULT_MPC
+_P = DEFAULT_POLE_PLACEMENT.poles
+
+
+class FesController(BlockAdapter):
+    MODEL_DESCRIPTION = (
+        "[FES] stimulation controller: exact input-output feedback linearisation of the "
+        "simplified knee-quadriceps model (eq. 8) with MPC (eqs. 19-20, DAQP QP solver) or pole "
+        "placement (eqs. 16-18) on y''' = v. Uses true muscle states or an EKF on the measured "
+        "angle. Outputs the recruitment alpha in [0, 1] and the pulse width; fail-safe: invalid "
+        "input gives zero stimulation and fault = true. Parameters J..b_l are the controller's "
+        "MODEL of the subject (may differ from the plant)."
+    )
+    VARIABLES = (
+        Var("mode", "parameter", "mpc", description="Outer loop: 'mpc' or 'pole_placement'"),
+        Var(
+            "use_observer",
+            "parameter",
+            False,
+            description="true: estimate Kc, Fc, phi' from phi with an EKF; false: true states",
+        ),
+        Var(
+            "Ts",
+            "parameter",
+            _M.Ts,
+            "s",
+            "Control period (the FMU's communication step)",
+            1e-4,
+            1.0,
+        ),
+        Var(
+            "Np", "parameter", _M.Np, description="MPC prediction horizon (samples)", min=1, max=500
+        ),
+        Var("Nu", "parameter", _M.Nu, description="MPC control horizon (samples)", min=1, max=500),
+        Var("Q", "parameter", _M.Q, "1", "MPC output weight (y in degrees)", 0, 1e6),
+        Var("R", "parameter", _M.R, "1", "MPC move weight (v normalised)", 1e-9, 1e6),
+        Var("pole1", "parameter", _P[0], "1/s", "Pole placement closed-loop pole 1", -1e3, 0),
+        Var("pole2", "parameter", _P[1], "1/s", "Pole placement closed-loop pole 2", -1e3, 0),
+        Var("pole3", "parameter", _P[2], "1/s", "Pole placement closed-loop pole 3", -1e3, 0),
+        Var("J", "parameter", _K.J, "kg.m2", "Model: shank inertia", 1e-4, 100),
+        Var("tau_g", "parameter", _K.tau_g, "N.m", "Model: gravity torque m*g*l_c", 0, 1e3),
+        Var("B", "parameter", _K.B, "N.m.s/rad", "Model: joint damping", 0, 1e3),
+        Var("K", "parameter", _K.K, "N.m/rad", "Model: joint elasticity", 0, 1e4),
+        Var("phi_r", "parameter", _K.phi_r, "rad", "Model: rest angle of the elastic term", -1, 3),
+        Var("u_ch", "parameter", _D.u_ch, "1/s", "Model: chemical control", 0.01, 1e3),
+        Var("Fm", "parameter", _D.Fm, "N", "Model: maximal force", 1e-3, 1e5),
+        Var("Km", "parameter", _D.Km, "N/m", "Model: maximal stiffness", 1e-3, 1e8),
+        Var("Lc0", "parameter", _D.Lc0, "m", "Model: contractile rest length", 1e-3, 2),
+        Var("r_p", "parameter", _G.r_p, "m", "Model: quadriceps moment arm", 1e-3, 0.2),
+        Var("L0", "parameter", _G.L0, "m", "Model: thigh length", 0.05, 1),
+        Var("L_iq", "parameter", _G.L_iq, "m", "Model: insertion on the shank", 1e-3, 0.5),
+        Var("b_l", "parameter", _G.b_l, "1", "Model: force-length width", 1e-3, 10),
+        Var("pw_max", "parameter", _S.pw_max, "s", "Maximal pulse width", 1e-6, 1e-3),
+        Var("pw_threshold", "parameter", _S.pw_threshold, "s", "Recruitment threshold", 0, 1e-3),
+        Var("pw_half", "parameter", _S.pw_half, "s", "Recruitment sigmoid midpoint", 0, 1e-3),
+        Var("pw_slope", "parameter", _S.pw_slope, "s", "Recruitment sigmoid width", 1e-7, 1e-3),
+        Var("phi0", "parameter", math.pi / 2, "rad", "Initial angle for the observer", -0.5, 2.5),
+        Var("phi_ref", "input", math.pi / 2, "rad", "Set point y_d"),
+        Var("dphi_ref", "input", 0.0, "rad/s", "y_d'"),
+        Var("ddphi_ref", "input", 0.0, "rad/s2", "y_d''"),
+        Var("dddphi_ref", "input", 0.0, "rad/s3", "y_d'''"),
+        Var("phi", "input", math.pi / 2, "rad", "Measured knee flexion angle"),
+        Var("dphi", "input", 0.0, "rad/s", "Knee angular velocity (true-state mode)"),
+        Var("Kc", "input", 0.0, "N/m", "Muscle contractile stiffness (true-state mode)"),
+        Var("Fc", "input", 0.0, "N", "Muscle contractile force (true-state mode)"),
+        Var(
+            "alpha",
+            "output",
+            0.0,
+            "1",
+            "Recruitment command",
+            0.0,
+            1.0,
+            depends_on=(
+                "phi_ref",
+                "dphi_ref",
+                "ddphi_ref",
+                "dddphi_ref",
+                "phi",
+                "dphi",
+                "Kc",
+                "Fc",
+            ),
+        ),
+        Var(
+            "pulse_width",
+            "output",
+            0.0,
+            "s",
+            "Pulse width from the inverse recruitment curve",
+            0.0,
+            1e-3,
+            depends_on=(
+                "phi_ref",
+                "dphi_ref",
+                "ddphi_ref",
+                "dddphi_ref",
+                "phi",
+                "dphi",
+                "Kc",
+                "Fc",
+            ),
+        ),
+        Var("v", "output", 0.0, "rad/s3", "Linearised input v = y'''"),
+        Var("solve_time", "output", 0.0, "s", "Wall time of the last MPC solve"),
+        Var("fault", "output", False, description="true when the last input was invalid"),
+    )
+
+    def setup(self) -> None:
+        self._law = FesControlLaw(
+            mode=self.mode,
+            use_observer=bool(self.use_observer),
+            knee=dataclass_from_vars(self, KneeParams),
+            demar=dataclass_from_vars(self, DemarParams),
+            geom=dataclass_from_vars(self, QuadricepsGeometry),
+            stim=dataclass_from_vars(self, StimulationParams),
+            mpc=dataclass_from_vars(self, MpcParams),
+            pp=PolePlacementParams(poles=(self.pole1, self.pole2, self.pole3)),
+        )
+        self._law.reset(self.phi0)
+
+    def advance(self, t: float, h: float) -> None:
+        if abs(h - self.Ts) > 1e-9 * max(1.0, self.Ts):
+            raise ValueError(
+                f"communication step {h} s differs from the control period Ts = {self.Ts} s; "
+                "step the controller at Ts"
+            )
+        cmd = self._law.update(
+            t,
+            self.phi,
+            self.dphi,
+            self.Kc,
+            self.Fc,
+            self.phi_ref,
+            self.dphi_ref,
+            self.ddphi_ref,
+            self.dddphi_ref,
+        )
+        self.alpha, self.pulse_width, self.v = cmd.alpha, cmd.pulse_width, cmd.v
+        self.solve_time, self.fault = cmd.solve_time, cmd.fault
+
+    def internal_state(self) -> dict:
+        return self._law.get_state()
+
+    def restore_internal_state(self, state: dict) -> None:
+        if state:
+            self._law.set_state(state)
