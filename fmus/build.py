@@ -35,7 +35,14 @@ ADAPTERS: dict[str, str] = {
     "FesController": "fes_controller:FesController",
     "Reference": "reference:Reference",
     "Stimulator": "stimulator:Stimulator",
+    "EmgTorqueEstimator": "emg_torque_estimator:EmgTorqueEstimator",
+    "OrthosisController": "orthosis_controller:OrthosisController",
+    "Wearer": "wearer:Wearer",
+    "KneeJointC": "knee_joint:KneeJoint",  # native C (NATIVE_SOURCES), KneeJoint's interface
 }
+
+#: Native C FMUs: name -> C source in fmus/native/; its interface is its ADAPTERS entry's Vars.
+NATIVE_SOURCES: dict[str, str] = {"KneeJointC": "knee_joint.c"}
 
 BUILD_OPTIONS = dict(
     needsExecutionTool=False,
@@ -113,6 +120,12 @@ def build_fmu(name: str, build_dir: Path | None = None, force: bool = False) -> 
     stamp = build_dir / f"{name}.fmu.sha256"
     wanted = source_hash()
     if not force and fmu_path.exists() and stamp.exists() and stamp.read_text() == wanted:
+        return fmu_path
+    if name in NATIVE_SOURCES:
+        from kneecosim.fmus.native_fmu import build_native_fmu
+
+        build_native_fmu(name, cls, NATIVE_SOURCES[name], fmu_path)
+        stamp.write_text(wanted)
         return fmu_path
     with tempfile.TemporaryDirectory(prefix="kneecosim_build_") as tmp:
         tmp_path = Path(tmp)

@@ -40,9 +40,32 @@ UNITS: dict[str, dict[str, int]] = {
     "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
     "mV": {"kg": 1, "m": 2, "s": -3, "A": -1},
     "W": {"kg": 1, "m": 2, "s": -3},
+    "1/rad": {"rad": -1},
+    "1/(N.m)": {"kg": -1, "m": -2, "s": 2},
 }
 _FACTORS = {"mV": 1e-3}
 DIMENSIONLESS_UNIT = DIMENSIONLESS
+
+
+#: Elements that precede DefaultExperiment in an FMI 2.0 modelDescription (schema order).
+_BEFORE_DEFAULT_EXPERIMENT = (
+    "ModelExchange",
+    "CoSimulation",
+    "UnitDefinitions",
+    "TypeDefinitions",
+    "LogCategories",
+)
+
+
+def _reorder_attributes(elem: ET.Element, first: tuple[str, ...]) -> None:
+    """Write the attributes in a conventional order (cosmetic; XML attributes are unordered)."""
+    items = dict(elem.attrib)
+    elem.attrib.clear()
+    for key in first:
+        if key in items:
+            elem.set(key, items.pop(key))
+    for key, value in items.items():
+        elem.set(key, value)
 
 
 def _unit_definitions(used: list[str]) -> ET.Element:
@@ -83,6 +106,10 @@ def complete_description(xml_text: bytes, adapter: type[BlockAdapter]) -> bytes:
         if child.tag in ("CoSimulation", "ModelExchange"):
             position = i + 1
     root.insert(position, _unit_definitions(used_units))
+    if root.find("DefaultExperiment") is None:  # lets fmpy.simulate_fmu & co. run it as it is
+        after = [i for i, c in enumerate(root) if c.tag in _BEFORE_DEFAULT_EXPERIMENT]
+        step = repr(float(getattr(adapter, "DEFAULT_STEP", 1e-3)))
+        root.insert(max(after) + 1, ET.Element("DefaultExperiment", startTime="0.0", stepSize=step))
 
     index: dict[str, int] = {}
     variables = root.find("ModelVariables")
@@ -102,6 +129,12 @@ def complete_description(xml_text: bytes, adapter: type[BlockAdapter]) -> bytes:
                 typed.set("min", repr(float(var.min)))
             if var.max is not None:
                 typed.set("max", repr(float(var.max)))
+        elif var.kind == "integer":  # FMI 2.0 Integer has no unit: a count, dimensionless
+            if var.min is not None:
+                typed.set("min", str(int(var.min)))
+            if var.max is not None:
+                typed.set("max", str(int(var.max)))
+        _reorder_attributes(typed, ("declaredType", "quantity", "unit", "min", "max", "start"))
 
     structure = root.find("ModelStructure")
     if structure is not None:

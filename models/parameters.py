@@ -113,20 +113,33 @@ class MpcParams:
     R: float = 0.5
     phi_min: float = 0.0  # rad
     phi_max: float = math.pi / 2  # rad
-    # v normalisation (rad/s^3). None: |a6*a5| = r_p*u_ch*Fm/J of the controller's model, the
-    # span of v's bounds at F(phi) = 1 (chosen: a fixed scale keeps the QP Hessian constant).
-    v_scale: float | None = None
+    # v normalisation (rad/s^3): R weighs (dv / v_scale)^2 against Q (y error in deg)^2.
+    # Tuned (chosen): 100 rad/s^3, about 1/15 of the span of v's bounds (|a6 a5 F| ~ 1500
+    # rad/s^3 at 45 deg). Normalising by the span itself makes the MPC so aggressive that braking
+    # saturates (alpha = 0 for 100+ ms) and a 90->45 deg step overshoots by ~30 deg. A fixed
+    # scale keeps the QP Hessian constant. None: use the span at F = 1, |a6 a5|.
+    v_scale: float | None = 100.0
     # Soft output constraint (chosen): quadratic and exact-penalty weights on the slack (deg),
     # large against Q*Np*(tens of deg)^2 so the constraint only yields when infeasible.
     slack_weight: float = 1e5
     slack_linear_weight: float = 1e3
+    # Reference trajectory over the horizon (Camacho & Bordons' w_{k+i}): starts at the measured
+    # output and joins the set point as exp(-i Ts / tau); 0 = the set point itself. Tuned
+    # (chosen): with y''' = v, Q on y only and Np*Ts = 0.3 s, the set point itself gives the
+    # MPC a 4-11 % linear overshoot plus the braking saturation above; 0.175 s gives a
+    # 90->45 deg step with < 0.1 deg overshoot in ~0.45 s (the overshoot returns below ~0.13 s).
+    reference_time_constant: float = 0.175  # s
 
 
 @dataclass(frozen=True)
 class PolePlacementParams:
     """[FES] eqs. (16)-(18): closed-loop poles of the error chain e''' + k2 e'' + k1 e' + km e."""
 
-    poles: tuple[float, float, float] = (-4.0, -5.0, -6.0)  # 1/s (chosen, see fes controller)
+    # Tuned (chosen): two fast poles give a high-gain law that saturates alpha at 0 while braking
+    # a 45 deg step (as [FES] Fig. 14) and a slow one sets its convergence (~0.85 s to 2 deg, vs
+    # ~0.45 s for MPC). All poles beyond about -20 1/s make it limit-cycle with the 25 Hz
+    # pulse-sampled muscle; (-4, -5, -6) never saturates.
+    poles: tuple[float, float, float] = (-3.0, -20.0, -25.0)  # 1/s
 
 
 DEFAULT_DEMAR = DemarParams()
@@ -158,6 +171,11 @@ class HillMuscleParams:
     tau_act: float = 0.02  # s, activation time constant ([AAN] III.B, [34])
     tau_deact: float = 0.06  # s, deactivation time constant ([AAN] III.B, [34])
     label: str = ""
+
+    def __post_init__(self) -> None:
+        # tuples keep the dataclass hashable (hill.py caches compiled arrays per parameter set)
+        for name in ("l_o_m", "l_s_t", "F_max", "S_c"):
+            object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
 
 
 # [AAN] Table II, identified ("-") and literature ("*", [1] Arnold 2010) columns.
@@ -211,7 +229,59 @@ AAN_TAU_MAX = 40.0  # N m
 # band 20-450 Hz, and broadband sensor noise (rms).
 EMG_MVC_RMS_MV = 1.0  # mV
 EMG_BAND_HZ = (20.0, 450.0)
-EMG_SENSOR_NOISE_MV = 0.002  # mV
+EMG_SENSOR_NOISE_MV = 0.001  # mV (Delsys-class sensors: baseline noise < 1 uV rms)
 
 DEFAULT_EMG_FILTER = EmgFilterParams()
 DEFAULT_AAN_GAINS = AanGains()
+
+
+# --------------------------------------------------------------------------------------
+# [FES] observer, fail-safe limits and an alternative pulse-rate preset (FES controller engineer)
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ObserverParams:
+    """EKF on the simplified model (MODELS.md 3: only phi is measured). All values chosen.
+
+    Noise intensities are continuous-time (per second) for [Kc, Fc, phi, phi'].
+    """
+
+    # Tuned (chosen) on the full-muscle plant: with 0.1 deg angle noise MPC holds 45 deg within
+    # 0.15 deg rms; Kc, Fc noise covers the full-vs-simplified muscle mismatch (pulse ripple).
+    process_noise: tuple[float, float, float, float] = (500.0**2, 50.0**2, 1e-6, 0.25)
+    # rad^2: twice a 0.1 deg goniometer's noise std, so the filter also smooths model mismatch.
+    measurement_noise: float = math.radians(0.2) ** 2
+    initial_std: tuple[float, float, float, float] = (200.0, 20.0, math.radians(1.0), 0.1)
+    max_substep: float = 0.005  # s, RK4 substep of the prediction
+    # Offset-free augmentation: a random-walk flexion acceleration bias (rad/s^2).
+    estimate_disturbance: bool = True
+    disturbance_noise: float = 10.0  # (rad/s^2)^2 per s (tuned: Fig. 16 mismatch within 0.1 deg)
+    disturbance_initial_std: float = 1.0  # rad/s^2
+
+
+@dataclass(frozen=True)
+class FesSafetyLimits:
+    """Inputs outside these make FesControlLaw output alpha = 0 with a fault (chosen: well
+    outside anything physical, so only sensor/wiring failures trip them)."""
+
+    phi_range: tuple[float, float] = (math.radians(-30.0), math.radians(150.0))  # rad
+    dphi_max: float = 50.0  # rad/s
+    Kc_range: tuple[float, float] = (-1e3, 1e6)  # N/m
+    Fc_range: tuple[float, float] = (-1e4, 1e4)  # N
+    reference_max: float = 1e6  # |y_d| (rad) and its derivatives
+
+
+DEFAULT_OBSERVER = ObserverParams()
+DEFAULT_FES_SAFETY = FesSafetyLimits()
+# Offset-free IOFL (chosen): the controller estimates a constant flexion-acceleration bias d
+# (phi'' = model + d; absorbs e.g. a wrong shank mass / centre of gravity, MODELS.md 3 Fig. 16)
+# from the measured phi' (true-state mode) or as an EKF state (observer mode). None disables it
+# (the paper's law literally). Time constant of the true-state bias filter:
+FES_BIAS_TIME_CONSTANT: float | None = 0.2  # s
+# Alternative pulse-rate preset (chosen): MODELS.md 2 expects a 40-70 N peak-to-peak ripple,
+# but with U_r = 1.33/s the force only relaxes ~U_r (1/f - T_c) ~ 4 % between pulses (about
+# 6 N at alpha = 0.25). Faster relaxation with the same duty-cycle average (d U_c + (1-d) U_r
+# = u_ch = 10/s) and Fm_full, Km_full rescaled by u_ch/(d U_c) gives a ~25-30 N ripple.
+DEMAR_STRONG_RIPPLE = replace(
+    DemarParams(), U_c=22.0, U_r=6.0, Fm_full=800.0 * 10.0 / (0.25 * 22.0),
+    Km_full=1e4 * 10.0 / (0.25 * 22.0),
+)

@@ -1,0 +1,145 @@
+"""EmgTorqueEstimator FMU: raw EMG -> 8 Hill-type muscles -> wearer knee torque ([AAN] II.A)."""
+
+from __future__ import annotations
+
+import math
+
+from kneecosim.fmus.base import BlockAdapter, Var
+from kneecosim.models import emg_estimator as estimation
+from kneecosim.models.geometry import HIP_STRAIGHT, MUSCLE_NAMES, SEATED
+from kneecosim.models.parameters import (
+    AAN_IDENTIFIED,
+    AAN_LITERATURE,
+    EMG_MVC_RMS_MV,
+    EMG_SENSOR_NOISE_MV,
+)
+
+N_CHANNELS = 4
+# Default normalisation levels: the mean rectified envelope of Gaussian noise is sqrt(2/pi)
+# times its rms, for a maximal contraction (EMG_MVC_RMS_MV) and for sensor noise at rest.
+_GAUSS_MEAN_ABS = math.sqrt(2.0 / math.pi)
+MUSCLE_SETS = {"identified": AAN_IDENTIFIED, "literature": AAN_LITERATURE}
+GEOMETRIES = {"seated": SEATED, "hip_straight": HIP_STRAIGHT}
+
+
+def parse_channel_map(text: str) -> tuple[int, ...]:
+    """'0,1,1,1,2,2,3,3' (channel index per muscle RF..BS) -> tuple of 8 ints in 0..3."""
+    try:
+        values = tuple(int(v) for v in text.replace(";", ",").split(","))
+    except ValueError:
+        raise ValueError(f"channel_map '{text}' must be 8 comma-separated integers") from None
+    if len(values) != len(MUSCLE_NAMES) or not all(0 <= v < N_CHANNELS for v in values):
+        raise ValueError(
+            f"channel_map '{text}' needs one channel 0..{N_CHANNELS - 1} for each of "
+            f"{', '.join(MUSCLE_NAMES)}"
+        )
+    return values
+
+
+def _choice(table: dict, key: str, what: str):
+    if key not in table:
+        raise ValueError(f"{what} '{key}' is not one of {', '.join(table)}")
+    return table[key]
+
+
+class EmgTorqueEstimator(BlockAdapter):
+    MODEL_DESCRIPTION = (
+        "[AAN] real-time EMG-driven knee torque estimator: causal EMG processing (30 Hz "
+        "high-pass, rectification, 2 Hz low-pass, MVC normalisation), activation dynamics "
+        "(eq. 5) and eight stiff-tendon Hill muscles on OpenSim gait2392 knee geometry "
+        "(eqs. 4, 6-9). Channel-to-muscle map configurable."
+    )
+    VARIABLES = (
+        Var(
+            "muscle_set",
+            "parameter",
+            "identified",
+            description="Hill parameters: 'identified' or 'literature' ([AAN] Table II)",
+        ),
+        Var(
+            "geometry",
+            "parameter",
+            "seated",
+            description="Knee muscle geometry: 'seated' (hip 90 deg) or 'hip_straight'",
+        ),
+        Var(
+            "channel_map",
+            "parameter",
+            ",".join(str(c) for c in estimation.AAN_CHANNEL_MAP),
+            description="EMG channel (0-3) read by each muscle RF,VL,VM,VI,SM,ST,BL,BS",
+        ),
+        *(
+            Var(
+                f"mvc_{k}",
+                "parameter",
+                _GAUSS_MEAN_ABS * EMG_MVC_RMS_MV,
+                "mV",
+                f"Envelope level of channel {k} at maximal contraction",
+                1e-9,
+                1e3,
+            )
+            for k in range(1, N_CHANNELS + 1)
+        ),
+        *(
+            Var(
+                f"rest_{k}",
+                "parameter",
+                _GAUSS_MEAN_ABS * EMG_SENSOR_NOISE_MV,
+                "mV",
+                f"Envelope level of channel {k} at rest",
+                0,
+                1e3,
+            )
+            for k in range(1, N_CHANNELS + 1)
+        ),
+        *(
+            Var(f"emg_{k}", "input", 0.0, "mV", f"Raw EMG of channel {k}")
+            for k in range(1, N_CHANNELS + 1)
+        ),
+        Var("phi", "input", 1.2217304763960306, "rad", "Knee flexion angle"),
+        Var("dphi", "input", 0.0, "rad/s", "Knee flexion angular velocity"),
+        Var(
+            "tau_h",
+            "output",
+            0.0,
+            "N.m",
+            "Estimated muscle torque (extension +)",
+            depends_on=("phi", "dphi"),
+        ),
+        Var(
+            "tau_hd",
+            "output",
+            0.0,
+            "N.m",
+            "Passive damping part of tau_h",
+            depends_on=("phi", "dphi"),
+        ),
+        *(Var(f"a_{m}", "output", 0.0, "1", f"Activation of {m}", 0, 1) for m in MUSCLE_NAMES),
+    )
+
+    def setup(self) -> None:
+        self._emg_names = [f"emg_{k}" for k in range(1, N_CHANNELS + 1)]
+        self._act_names = [f"a_{m}" for m in MUSCLE_NAMES]
+        channel_map = parse_channel_map(self.channel_map)
+        used = max(channel_map) + 1
+        self._est = estimation.EmgTorqueEstimator(
+            _choice(MUSCLE_SETS, self.muscle_set, "muscle_set"),
+            _choice(GEOMETRIES, self.geometry, "geometry"),
+            channel_map,
+            mvc=[getattr(self, f"mvc_{k}") for k in range(1, used + 1)],
+            rest=[getattr(self, f"rest_{k}") for k in range(1, used + 1)],
+        )
+        self._used = used
+
+    def advance(self, t: float, h: float) -> None:
+        emg = [getattr(self, n) for n in self._emg_names[: self._used]]
+        self.tau_h, self.tau_hd, activations = self._est.update(h, emg, self.phi, self.dphi)
+        for name, a in zip(self._act_names, activations):
+            setattr(self, name, float(a))
+
+    def internal_state(self) -> dict:
+        return self._est.get_state()
+
+    def restore_internal_state(self, state: dict) -> None:
+        if state:
+            self._est.set_state(state)

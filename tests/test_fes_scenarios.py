@@ -1,0 +1,101 @@
+"""The [FES] experiments through the co-simulation (real FMUs, real master): issue 2's acceptance.
+
+Each scenario declares its acceptance criteria; these tests run it and check them, plus the
+comparisons that span runs (MPC settles faster than pole placement; the observer variant).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kneecosim.orchestration.runner import run_scenario, run_single
+from kneecosim.orchestration.scenario import apply_overrides, load_scenario
+
+SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+
+DEG = 180.0 / math.pi
+
+
+def _run(name: str, resolve, **overrides):
+    scenario = load_scenario(SCENARIOS / f"{name}.toml")
+    apply_overrides(scenario, overrides)
+    summary, data = run_single(scenario, None, resolve)
+    assert summary["status"] == "ok", summary["message"]
+    return summary, data
+
+
+def _failed(summary) -> list[str]:
+    return [f"{c['label']}: {c['value']}" for c in summary["criteria"] if not c["passed"]]
+
+
+@pytest.fixture(scope="module")
+def step_mpc(resolve):
+    return _run("fes_step", resolve)
+
+
+@pytest.fixture(scope="module")
+def step_pp(resolve):
+    return _run("fes_step", resolve, **{"controller.mode": "pole_placement"})
+
+
+def test_fes_step_mpc_meets_its_acceptance(step_mpc):
+    summary, data = step_mpc
+    assert not _failed(summary), _failed(summary)
+    after = data["time"] >= 3.0
+    assert np.all(np.abs(data["knee.phi"][after] * DEG - 45.0) <= 2.0)
+    assert np.all((data["controller.alpha"] >= 0.0) & (data["controller.alpha"] <= 1.0))
+    assert np.all((data["knee.phi"] * DEG >= 0.0) & (data["knee.phi"] * DEG <= 90.5))
+
+
+def test_pole_placement_converges_but_mpc_settles_faster(step_mpc, step_pp):
+    mpc, pp = step_mpc[0]["metrics"], step_pp[0]["metrics"]
+    assert pp["final_error_deg"] < 2.0
+    assert math.isfinite(pp["settling_time"])
+    assert mpc["settling_time"] < pp["settling_time"]
+    assert pp["alpha_saturated_fraction"] > 0.0  # PP saturates its input in the transient
+
+
+def test_mpc_with_observer_settles_within_two_seconds(resolve):
+    summary, _ = _run("fes_step", resolve, **{"controller.use_observer": True})
+    assert summary["metrics"]["settling_time"] <= 2.0
+    assert summary["metrics"]["alpha_out_of_range"] == 0
+
+
+@pytest.mark.parametrize("mode", ["mpc", "pole_placement"])
+def test_disturbance_is_rejected(resolve, mode):
+    summary, _ = _run("fes_disturbance", resolve, **{"controller.mode": mode})
+    assert not _failed(summary), _failed(summary)
+    assert summary["metrics"]["peak_deviation_deg"] > 7.0  # the disturbance is about 10 deg
+
+
+def test_mismatch_every_case_ends_within_two_degrees(resolve, tmp_path):
+    summary = run_scenario(load_scenario(SCENARIOS / "fes_mismatch.toml"), tmp_path, resolve,
+                           figure=False)
+    assert summary["status"] == "ok", summary["message"]
+    bad = {c["case"]: _failed(c) for c in summary["cases"] if _failed(c)}
+    assert not bad, bad
+    assert len(summary["cases"]) == 9
+
+
+def test_full_and_simplified_muscle_models_agree(resolve):
+    summary, data = _run("fes_models", resolve)
+    assert not _failed(summary), _failed(summary)
+    force = data["muscle_full.force"][data["time"] >= 1.0]
+    # the original model ripples at the 25 Hz pulse rate: tens of newtons peak to peak
+    spectrum = np.abs(np.fft.rfft(force - force.mean()))
+    freqs = np.fft.rfftfreq(force.size, d=1e-3)
+    assert abs(freqs[np.argmax(spectrum)] - 25.0) < 1.0
+    assert 10.0 < np.ptp(force[-400:]) < 150.0
+
+
+def test_tracking_and_initial_offset(resolve, tmp_path):
+    summary, _ = _run("fes_tracking", resolve)
+    assert not _failed(summary), _failed(summary)
+    offset = run_scenario(load_scenario(SCENARIOS / "fes_initial_offset.toml"), tmp_path,
+                          resolve, figure=False)
+    bad = {c["case"]: _failed(c) for c in offset["cases"] if _failed(c)}
+    assert not bad, bad
