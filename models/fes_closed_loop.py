@@ -103,3 +103,29 @@ def simulate_fes(
         muscle.step(t, h, pw, phi, dphi)
         phi, dphi = knee_model.integrate(plant_knee, phi, dphi, muscle.torque + tau_d, h)
     return {k: np.asarray(v_) for k, v_ in rec.items()}
+
+
+def timing_statistics(**kwargs: object) -> dict[str, float]:
+    """Run ``simulate_fes(**kwargs)`` (default: the MPC step scenario) and report the MPC solve
+    time (median, p99, max, s; the whole ChainMpc.solve call) and the loop's wall time per
+    simulated second. A measurement tool, not a test (speed is never asserted)."""
+    import time
+
+    kwargs.setdefault("mode", "mpc")
+    t0 = time.perf_counter()
+    r = simulate_fes(**kwargs)  # type: ignore[arg-type]
+    wall = time.perf_counter() - t0
+    st = r["solve_time"][r["solve_time"] > 0.0]
+    out = {"wall_per_simulated_s": wall / float(r["t"][-1] + (r["t"][1] - r["t"][0]))}
+    if len(st):
+        out.update(solve_median=float(np.median(st)), solve_p99=float(np.percentile(st, 99)),
+                   solve_max=float(st.max()), n_solves=float(len(st)))
+    return out
+
+
+if __name__ == "__main__":  # python -m kneecosim.models.fes_closed_loop
+    for label, kw in [("MPC, true states", {}), ("MPC, observer", {"use_observer": True}),
+                      ("PP, true states", {"mode": "pole_placement"})]:
+        stats = timing_statistics(**kw)
+        print(label, {k: (f"{v * 1e6:.1f} us" if k.startswith("solve") else f"{v:.4g}")
+                      for k, v in stats.items()})

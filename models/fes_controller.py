@@ -75,7 +75,8 @@ class FesControlLaw:
         bias_time_constant: float | None = FES_BIAS_TIME_CONSTANT,
     ) -> None:
         if mode not in CONTROL_MODES:
-            raise ValueError(f"unknown FES control mode {mode!r}; valid: {', '.join(CONTROL_MODES)}")
+            raise ValueError(
+                f"unknown FES control mode {mode!r}; valid: {', '.join(CONTROL_MODES)}")
         self.mode = mode
         self.use_observer = bool(use_observer)
         self.stim = stim
@@ -179,7 +180,7 @@ class FesControlLaw:
             self._alpha = 0.0
             return _SAFE
         if self.bias_estimator is not None:
-            bias = self.bias_estimator.update(dt, dphi, lie_derivatives(x, self.coeffs)[1])
+            bias = self.bias_estimator.update(t, dphi, lie_derivatives(x, self.coeffs)[1])
         cmd = self._control(x, bias, ref)
         self._alpha = cmd.alpha
         return cmd

@@ -2,16 +2,19 @@
 
 Formulation (chosen where [FES] is silent, see MpcParams):
 - prediction model: z = [y, y', y''] in degrees, y''' = v, zero-order hold at Ts;
-- decision x = [w_0 .. w_{Nu-1}, s]: w_i = v_i / v_scale (v normalised by the span of its bounds,
-  v_scale in rad/s^3), held after Nu moves (w_j = w_{Nu-1} for j >= Nu), and one slack s >= 0 (deg)
-  softening the output constraint;
+- decision x = [w_0 .. w_{Nu-1}, s]: w_i = v_i / v_scale (v normalised by a fixed scale in
+  rad/s^3, MpcParams.v_scale, tuned to ~1/15 of the span of v's bounds), held after Nu moves
+  (w_j = w_{Nu-1} for j >= Nu), and one slack s >= 0 (deg) softening the output constraint;
 - cost: sum_{i=1..Np} Q (y_{k+i} - r_{k+i})^2 + sum_{i<Nu} R (w_i - w_{i-1})^2 + rho s^2 + rho1 s,
   w_{-1} the previously applied (normalised) v;
 - constraints: v_lo <= v_i <= v_hi (from iofl.v_bounds at the current state, every move),
   phi_min - s <= y_{k+i} <= phi_max + s for i = 1..Np, s >= 0. Always feasible (s is unbounded);
 - reference over the horizon: third-order Taylor extrapolation of (y_d, y_d', y_d'', y_d''') given
   at the current time, r_{k+i} = y_d + y_d' tau + y_d'' tau^2/2 + y_d''' tau^3/6 (tau = i Ts),
-  clipped to [phi_min, phi_max] (the controller does not chase an infeasible set point).
+  clipped to [phi_min, phi_max] (the controller does not chase an infeasible set point), then
+  blended from the measured output: w_{k+i} = r_{k+i} + exp(-i Ts/tau) (y_k - y_d(t_k)) with
+  tau = MpcParams.reference_time_constant (Camacho & Bordons' reference trajectory; tau = 0 is
+  the plain set point). Q = 1 acts on (y - w) in degrees, R = 0.5 on dw;
 Everything but the linear term and the constraint right-hand sides is precomputed; the QP is solved
 by DAQP (daqp.Model, reused workspace), warm-started from the previous active set.
 """

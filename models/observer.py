@@ -133,20 +133,22 @@ class AccelerationBiasEstimator:
     bias d = phi''_measured - phi''_model (rad/s^2) from the measured phi' (chosen; the role of
     the MATLAB MPC toolbox's default integrating disturbance model used by [FES]).
 
-    Each call predicts phi'_k = phi'_{k-1} + dt ((a_{k-1} + a_k)/2 + d) with the model
-    acceleration a (trapezoid) and moves d by gain/dt times the prediction error: a first-order
-    filter of time constant dt/gain = ``time_constant``.
+    Each call at time t predicts phi'(t) = phi'(t_prev) + dt ((a(t_prev) + a(t))/2 + d) with the
+    model acceleration a (trapezoid) and moves d by gain/dt times the prediction error, gain =
+    dt/time_constant: a first-order filter of that time constant. Gaps longer than
+    ``max_gap`` (or time going backwards) restart the difference without an update.
     """
 
-    def __init__(self, time_constant: float) -> None:
+    def __init__(self, time_constant: float, max_gap: float = 0.1) -> None:
         if not time_constant > 0.0:
             raise ValueError("time_constant must be > 0")
         self.time_constant = float(time_constant)
+        self.max_gap = float(max_gap)
         self.reset()
 
     def reset(self) -> None:
         self.d = 0.0
-        self._prev: tuple[float, float] | None = None  # (phi', model acceleration)
+        self._prev: tuple[float, float, float] | None = None  # (t, phi', model acceleration)
 
     def get_state(self) -> dict[str, object]:
         return {"d": self.d, "prev": None if self._prev is None else list(self._prev)}
@@ -154,14 +156,16 @@ class AccelerationBiasEstimator:
     def set_state(self, state: dict[str, object]) -> None:
         self.d = float(state["d"])  # type: ignore[arg-type]
         prev = state["prev"]
-        self._prev = None if prev is None else (float(prev[0]), float(prev[1]))  # type: ignore[index]
+        self._prev = None if prev is None else tuple(float(v) for v in prev)  # type: ignore[assignment,union-attr]
 
-    def update(self, dt: float, dphi: float, acc_model: float) -> float:
-        """Feed the measured phi' and the model's phi'' (bias excluded) at this instant."""
-        if self._prev is not None and dt > 0.0:
-            dphi_prev, acc_prev = self._prev
-            predicted = dphi_prev + dt * (0.5 * (acc_prev + acc_model) + self.d)
-            gain = min(1.0, dt / self.time_constant)
-            self.d += gain / dt * (dphi - predicted)
-        self._prev = (dphi, acc_model)
+    def update(self, t: float, dphi: float, acc_model: float) -> float:
+        """Feed the measured phi' and the model's phi'' (bias excluded) at time t."""
+        if self._prev is not None:
+            t_prev, dphi_prev, acc_prev = self._prev
+            dt = t - t_prev
+            if 0.0 < dt <= self.max_gap:
+                predicted = dphi_prev + dt * (0.5 * (acc_prev + acc_model) + self.d)
+                gain = min(1.0, dt / self.time_constant)
+                self.d += gain / dt * (dphi - predicted)
+        self._prev = (t, dphi, acc_model)
         return self.d
