@@ -138,6 +138,11 @@ def correlation(spec: dict[str, Any], data: Arrays) -> float:
     return float(np.corrcoef(y, ref)[0, 1])
 
 
+def total_variation(spec: dict[str, Any], data: Arrays) -> float:
+    """Sum of |signal[k+1] - signal[k]| over the window: how much an input moves."""
+    return float(np.sum(np.abs(np.diff(_signals(spec, data)[1]))))
+
+
 def saturated_fraction(spec: dict[str, Any], data: Arrays) -> float:
     """Fraction of samples at (within 1e-9 of) ``lower`` or ``upper``."""
     _, y, _ = _signals(spec, data)
@@ -159,6 +164,7 @@ KINDS: dict[str, Callable[[dict[str, Any], Arrays], float]] = {
     "violations": violations,
     "correlation": correlation,
     "saturated_fraction": saturated_fraction,
+    "total_variation": total_variation,
 }
 
 

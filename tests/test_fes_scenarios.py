@@ -65,11 +65,15 @@ def test_mpc_with_observer_settles_within_two_seconds(resolve):
     assert summary["metrics"]["alpha_out_of_range"] == 0
 
 
-@pytest.mark.parametrize("mode", ["mpc", "pole_placement"])
-def test_disturbance_is_rejected(resolve, mode):
-    summary, _ = _run("fes_disturbance", resolve, **{"controller.mode": mode})
-    assert not _failed(summary), _failed(summary)
-    assert summary["metrics"]["peak_deviation_deg"] > 7.0  # the disturbance is about 10 deg
+def test_disturbance_is_rejected_and_pp_input_reacts_more(resolve):
+    mpc, mpc_data = _run("fes_disturbance", resolve)
+    assert not _failed(mpc), _failed(mpc)
+    assert 7.0 < mpc["metrics"]["peak_deviation_deg"] < 13.0  # a 10 deg disturbance
+    pp, pp_data = _run("fes_disturbance", resolve, **{"controller.mode": "pole_placement"})
+    # PP holds about 1 deg low (alpha is sampled at the force ripple's minimum): 2 deg band
+    assert pp["metrics"]["recovery_time_2deg"] <= 2.0
+    # [FES] Fig. 15: PP's input reacts much more to the disturbance than MPC's
+    assert pp["metrics"]["alpha_total_variation"] > 1.3 * mpc["metrics"]["alpha_total_variation"]
 
 
 def test_mismatch_every_case_ends_within_two_degrees(resolve, tmp_path):
@@ -84,12 +88,22 @@ def test_mismatch_every_case_ends_within_two_degrees(resolve, tmp_path):
 def test_full_and_simplified_muscle_models_agree(resolve):
     summary, data = _run("fes_models", resolve)
     assert not _failed(summary), _failed(summary)
-    force = data["muscle_full.force"][data["time"] >= 1.0]
-    # the original model ripples at the 25 Hz pulse rate: tens of newtons peak to peak
-    spectrum = np.abs(np.fft.rfft(force - force.mean()))
-    freqs = np.fft.rfftfreq(force.size, d=1e-3)
+    # the original model ripples at the 25 Hz pulse rate: remove the swing (a one-period
+    # moving average) and the residual's spectrum peaks at 25 Hz, several newtons peak to peak;
+    # the simplified model (constant chemical control) has no such ripple
+    full = _ripple(data["muscle_full.force"][data["time"] >= 1.0])
+    simplified = _ripple(data["muscle_simplified.force"][data["time"] >= 1.0])
+    spectrum = np.abs(np.fft.rfft(full))
+    freqs = np.fft.rfftfreq(full.size, d=1e-3)
     assert abs(freqs[np.argmax(spectrum)] - 25.0) < 1.0
-    assert 10.0 < np.ptp(force[-400:]) < 150.0
+    assert 3.0 < np.ptp(full) < 150.0
+    assert np.ptp(simplified) < 0.2 * np.ptp(full)
+
+
+def _ripple(force: np.ndarray, period: int = 40) -> np.ndarray:
+    """Force minus its moving average over one pulse period (40 samples of 1 ms at 25 Hz)."""
+    smooth = np.convolve(force, np.ones(period) / period, mode="same")
+    return (force - smooth)[period:-period]
 
 
 def test_tracking_and_initial_offset(resolve, tmp_path):
