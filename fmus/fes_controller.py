@@ -12,6 +12,7 @@ from kneecosim.models.parameters import (
     DEFAULT_MPC,
     DEFAULT_POLE_PLACEMENT,
     DEFAULT_STIMULATION,
+    FES_BIAS_TIME_CONSTANT,
     FES_HEALTHY,
     DemarParams,
     KneeParams,
@@ -57,6 +58,13 @@ class FesController(BlockAdapter):
         Var("Nu", "parameter", _M.Nu, description="MPC control horizon (samples)", min=1, max=500),
         Var("Q", "parameter", _M.Q, "1", "MPC output weight (y in degrees)", 0, 1e6),
         Var("R", "parameter", _M.R, "1", "MPC move weight (v normalised)", 1e-9, 1e6),
+        Var("v_scale", "parameter", _M.v_scale, "rad/s3", "MPC normalisation of v in R's term",
+            1e-6, 1e9),
+        Var("reference_time_constant", "parameter", _M.reference_time_constant, "s",
+            "MPC horizon reference joins the set point with this time constant (0: set point)",
+            0, 10),
+        Var("bias_time_constant", "parameter", FES_BIAS_TIME_CONSTANT or 0.0, "s",
+            "Offset-free acceleration-bias filter, true-state mode (0: off)", 0, 100),
         Var("pole1", "parameter", _P[0], "1/s", "Pole placement closed-loop pole 1", -1e3, 0),
         Var("pole2", "parameter", _P[1], "1/s", "Pole placement closed-loop pole 2", -1e3, 0),
         Var("pole3", "parameter", _P[2], "1/s", "Pole placement closed-loop pole 3", -1e3, 0),
@@ -139,6 +147,7 @@ class FesController(BlockAdapter):
             stim=dataclass_from_vars(self, StimulationParams),
             mpc=dataclass_from_vars(self, MpcParams),
             pp=PolePlacementParams(poles=(self.pole1, self.pole2, self.pole3)),
+            bias_time_constant=self.bias_time_constant or None,
         )
         self._law.reset(self.phi0)
 
