@@ -9,10 +9,12 @@ the two cannot drift. Physics stays in ``kneecosim.models``; an adapter holds st
 from __future__ import annotations
 
 import copy
+import functools
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
@@ -20,6 +22,7 @@ from pythonfmu.fmi2slave import Fmi2Slave
 from pythonfmu.variables import Boolean, Integer, Real, String
 
 DIMENSIONLESS = "1"
+F = TypeVar("F", bound=Callable[..., Any])
 
 
 @dataclass(frozen=True)
@@ -79,6 +82,26 @@ def _pythonfmu_variable(var: Var) -> Any:
     return cls(var.name, **kwargs)
 
 
+def _guarded(call: str, fallback: Callable[..., Any] | None = None) -> Callable[[F], F]:
+    """Make a pythonfmu callback log and remember any exception instead of raising it.
+
+    ``fallback(*args)`` gives the value returned after a failure (getters: NaN, 0, ...).
+    """
+
+    def wrap(fn: F) -> F:
+        @functools.wraps(fn)
+        def guarded(self: BlockAdapter, *args: Any) -> Any:
+            try:
+                return fn(self, *args)
+            except BaseException as exc:  # noqa: B036 - nothing may reach the C++ wrapper
+                self._callback_failed(call, exc)
+                return None if fallback is None else fallback(*args)
+
+        return guarded  # type: ignore[return-value]
+
+    return wrap
+
+
 class BlockAdapter(Fmi2Slave):
     """Base of every kneecosim FMU: declare ``VARIABLES``, implement ``setup`` and ``advance``."""
 
@@ -116,32 +139,91 @@ class BlockAdapter(Fmi2Slave):
     def restore_internal_state(self, state: dict[str, Any]) -> None:
         """Inverse of :meth:`internal_state`."""
 
-    # -- pythonfmu callbacks, guarded so every failure is logged with its cause -------------
-    def _fail(self, where: str, exc: BaseException) -> None:
-        self.log(
-            f"{self.instance_name}: {where} failed: {type(exc).__name__}: {exc}",
-            Fmi2Status.error,
-        )
+    # -- pythonfmu callbacks, guarded: no exception ever reaches pythonfmu's C++ wrapper -------
+    # pythonfmu 0.7 turns an exception raised by any callback into fmi2Fatal and releases the
+    # Python object, so the instance can no longer be used or freed; if the callback had logged
+    # anything first, the exception's text is lost too ("unknown error": forwarding the log
+    # clears the pending exception). Hence every callback catches, logs the cause through the FMI
+    # logger (status error) and returns normally. A failure in doStep returns False, which
+    # pythonfmu reports as fmi2Discard. The other callbacks have no failure status (pythonfmu
+    # ignores what they return): they keep the failure in ``_fault`` and every later doStep
+    # refuses with fmi2Discard and the cause, so the master stops at the first step.
+    _fault: str | None = None
 
+    def _fail(self, where: str, exc: BaseException) -> str:
+        cause = f"{self.instance_name}: {where} failed: {type(exc).__name__}: {exc}"
+        self.log(cause, Fmi2Status.error)
+        return cause
+
+    def _callback_failed(self, call: str, exc: BaseException) -> None:
+        cause = self._fail(call, exc)
+        if self._fault is None:
+            self._fault = cause
+
+    @_guarded("setupExperiment")
+    def setup_experiment(self, start_time: float, stop_time: Any, tolerance: Any) -> None:
+        super().setup_experiment(start_time, stop_time, tolerance)
+
+    @_guarded("enterInitializationMode")
     def enter_initialization_mode(self) -> None:
         pass
 
+    @_guarded("exitInitializationMode")
     def exit_initialization_mode(self) -> None:
-        try:
-            self.setup()
-            self._initialized, self._setup_key = True, self._parameter_key()
-            self.initial_outputs()
-        except Exception as exc:
-            self._fail("exitInitializationMode", exc)
-            raise
+        self.setup()
+        self._initialized, self._setup_key = True, self._parameter_key()
+        self.initial_outputs()
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        if self._fault is not None:
+            self.log(
+                f"{self.instance_name}: doStep at t={current_time:.6g} s refused after an "
+                f"earlier failure: {self._fault}",
+                Fmi2Status.error,
+            )
+            return False
         try:
             self.advance(current_time, step_size)
-        except Exception as exc:
+        except BaseException as exc:  # noqa: B036 - nothing may reach the C++ wrapper
             self._fail(f"doStep at t={current_time:.6g} s", exc)
             return False
         return True
+
+    @_guarded("terminate")
+    def terminate(self) -> None:
+        super().terminate()
+
+    @_guarded("fmi2GetReal", lambda vrs: [math.nan] * len(vrs))
+    def get_real(self, vrs: list[int]) -> list[float]:
+        return super().get_real(vrs)
+
+    @_guarded("fmi2GetInteger", lambda vrs: [0] * len(vrs))
+    def get_integer(self, vrs: list[int]) -> list[int]:
+        return super().get_integer(vrs)
+
+    @_guarded("fmi2GetBoolean", lambda vrs: [False] * len(vrs))
+    def get_boolean(self, vrs: list[int]) -> list[bool]:
+        return super().get_boolean(vrs)
+
+    @_guarded("fmi2GetString", lambda vrs: [""] * len(vrs))
+    def get_string(self, vrs: list[int]) -> list[str]:
+        return super().get_string(vrs)
+
+    @_guarded("fmi2SetReal")
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        super().set_real(vrs, values)
+
+    @_guarded("fmi2SetInteger")
+    def set_integer(self, vrs: list[int], values: list[int]) -> None:
+        super().set_integer(vrs, values)
+
+    @_guarded("fmi2SetBoolean")
+    def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
+        super().set_boolean(vrs, values)
+
+    @_guarded("fmi2SetString")
+    def set_string(self, vrs: list[int], values: list[str]) -> None:
+        super().set_string(vrs, values)
 
     # -- whole-state save and restore (FMI get/set FMU state) -------------------------------
     # pythonfmu keeps the dict returned here as the fmi2FMUstate and hands the same object back
@@ -152,12 +234,14 @@ class BlockAdapter(Fmi2Slave):
     def _parameter_key(self) -> tuple[Any, ...]:
         return tuple(getattr(self, v.name) for v in self.VARIABLES if v.causality == "parameter")
 
+    @_guarded("fmi2GetFMUstate", lambda: {})
     def _get_fmu_state(self) -> dict[str, Any]:
         state: dict[str, Any] = {v.name: getattr(self, v.name) for v in self.VARIABLES}
         state["__initialized__"] = self._initialized
         state["__internal__"] = copy.deepcopy(self.internal_state()) if self._initialized else {}
         return state
 
+    @_guarded("fmi2SetFMUstate")
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
         state = copy.deepcopy(state)
         for var in self.VARIABLES:

@@ -12,6 +12,7 @@ import hashlib
 import importlib
 import os
 import shutil
+import sys
 import tempfile
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -147,4 +148,17 @@ def build_fmu(name: str, build_dir: Path | None = None, force: bool = False) -> 
 def build_all(
     names: Iterable[str] | None = None, build_dir: Path | None = None, force: bool = False
 ) -> list[Path]:
-    return [build_fmu(n, build_dir, force) for n in (names or sorted(ADAPTERS))]
+    """Build several FMUs. Without a C compiler the native ones are skipped (with a warning)
+    when others are built too; asked for alone, a native FMU fails with the reason."""
+    names = list(names or sorted(ADAPTERS))
+    if len(names) > 1 and any(n in NATIVE_SOURCES for n in names):
+        from kneecosim.fmus.native_fmu import find_compiler
+
+        if find_compiler() is None:
+            skipped = [n for n in names if n in NATIVE_SOURCES]
+            names = [n for n in names if n not in NATIVE_SOURCES]
+            print(
+                f"kneecosim: warning: no C compiler, not building {', '.join(skipped)}",
+                file=sys.stderr,
+            )
+    return [build_fmu(n, build_dir, force) for n in names]

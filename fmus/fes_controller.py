@@ -85,6 +85,8 @@ class FesController(BlockAdapter):
         Var("pw_threshold", "parameter", _S.pw_threshold, "s", "Recruitment threshold", 0, 1e-3),
         Var("pw_half", "parameter", _S.pw_half, "s", "Recruitment sigmoid midpoint", 0, 1e-3),
         Var("pw_slope", "parameter", _S.pw_slope, "s", "Recruitment sigmoid width", 1e-7, 1e-3),
+        Var("measure_solve_time", "parameter", False,
+            description="true: output the MPC solve wall time (makes results non-repeatable)"),
         Var("phi0", "parameter", math.pi / 2, "rad", "Initial angle for the observer", -0.5, 2.5),
         Var("phi_ref", "input", math.pi / 2, "rad", "Set point y_d"),
         Var("dphi_ref", "input", 0.0, "rad/s", "y_d'"),
@@ -133,7 +135,8 @@ class FesController(BlockAdapter):
             ),
         ),
         Var("v", "output", 0.0, "rad/s3", "Linearised input v = y'''"),
-        Var("solve_time", "output", 0.0, "s", "Wall time of the last MPC solve"),
+        Var("solve_time", "output", 0.0, "s",
+            "Wall time of the last MPC solve (0 unless measure_solve_time)"),
         Var("fault", "output", False, description="true when the last input was invalid"),
     )
 
@@ -169,7 +172,8 @@ class FesController(BlockAdapter):
             self.dddphi_ref,
         )
         self.alpha, self.pulse_width, self.v = cmd.alpha, cmd.pulse_width, cmd.v
-        self.solve_time, self.fault = cmd.solve_time, cmd.fault
+        self.solve_time = cmd.solve_time if self.measure_solve_time else 0.0
+        self.fault = cmd.fault
 
     def internal_state(self) -> dict:
         return self._law.get_state()

@@ -2,9 +2,10 @@
 
 pythonfmu writes a bare description. After each build this adds, from the same :class:`Var` list
 the adapter registers: ``UnitDefinitions`` (SI base-unit exponents), each variable's unit and
-min/max, the output dependencies and ``InitialUnknowns`` in ``ModelStructure`` (a state output
-depends on no input), ``needsExecutionTool="false"`` and the model description. One source of
-truth: the XML cannot drift from the adapter.
+min/max, exact Real start values (``repr``; pythonfmu writes 16 significant digits, which does not
+always round-trip), the output dependencies and ``InitialUnknowns`` in ``ModelStructure`` (a state
+output depends on no input), a ``DefaultExperiment`` step, ``needsExecutionTool="false"`` and the
+model description. One source of truth: the XML cannot drift from the adapter.
 """
 
 from __future__ import annotations
@@ -55,6 +56,19 @@ _BEFORE_DEFAULT_EXPERIMENT = (
     "TypeDefinitions",
     "LogCategories",
 )
+
+
+def default_step(adapter: type[BlockAdapter]) -> float:
+    """The communication step an FMU runs at by default (DefaultExperiment stepSize).
+
+    ``adapter.DEFAULT_STEP`` if set; else the start value of a parameter ``Ts`` in seconds (a
+    sampled controller that must be stepped at its period); else 1 ms, the plant rate.
+    """
+    step = getattr(adapter, "DEFAULT_STEP", None)
+    if step is None:
+        ts = next((v for v in adapter.VARIABLES if v.name == "Ts" and v.unit == "s"), None)
+        step = ts.start if ts is not None and ts.causality == "parameter" else 1e-3
+    return float(step)
 
 
 def _reorder_attributes(elem: ET.Element, first: tuple[str, ...]) -> None:
@@ -108,7 +122,7 @@ def complete_description(xml_text: bytes, adapter: type[BlockAdapter]) -> bytes:
     root.insert(position, _unit_definitions(used_units))
     if root.find("DefaultExperiment") is None:  # lets fmpy.simulate_fmu & co. run it as it is
         after = [i for i, c in enumerate(root) if c.tag in _BEFORE_DEFAULT_EXPERIMENT]
-        step = repr(float(getattr(adapter, "DEFAULT_STEP", 1e-3)))
+        step = repr(default_step(adapter))
         root.insert(max(after) + 1, ET.Element("DefaultExperiment", startTime="0.0", stepSize=step))
 
     index: dict[str, int] = {}
@@ -125,6 +139,8 @@ def complete_description(xml_text: bytes, adapter: type[BlockAdapter]) -> bytes:
         typed = sv[0]
         if var.kind == "real":
             typed.set("unit", var.unit)
+            if typed.get("start") is not None:  # pythonfmu writes 16 digits: not always exact
+                typed.set("start", repr(float(var.start)))
             if var.min is not None:
                 typed.set("min", repr(float(var.min)))
             if var.max is not None:
@@ -145,10 +161,16 @@ def complete_description(xml_text: bytes, adapter: type[BlockAdapter]) -> bytes:
         outs = ET.SubElement(structure, "Outputs")
         inits = ET.SubElement(structure, "InitialUnknowns")
         for v in outputs:
-            deps = " ".join(str(index[d]) for d in v.depends_on)
+            bad = [d for d in v.depends_on if d not in index or declared[d].causality != "input"]
+            if bad:
+                raise ValueError(
+                    f"{adapter.__name__}.{v.name}: depends_on names {', '.join(bad)}, "
+                    "which are not inputs of the adapter"
+                )
+            deps = " ".join(str(i) for i in sorted(index[d] for d in set(v.depends_on)))
             attrs = {"index": str(index[v.name]), "dependencies": deps}
             if deps:
-                attrs["dependenciesKind"] = " ".join("dependent" for _ in v.depends_on)
+                attrs["dependenciesKind"] = " ".join("dependent" for _ in deps.split())
             ET.SubElement(outs, "Unknown", attrs)
             ET.SubElement(inits, "Unknown", {"index": str(index[v.name])})  # depends on all
     return parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(

@@ -1,25 +1,46 @@
 """``kneecosim`` command line: build the FMUs, run scenarios, and the commands other modules add.
 
-Exit status: 0 success, 1 a run failed (results kept), 2 bad input (one line on stderr).
+Exit status: 0 success, 1 a run failed or was interrupted (results kept), 2 bad input (one
+line on stderr), 3 an internal error (one line; ``--debug`` shows the traceback).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import sys
+import traceback
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from kneecosim import __version__
-from kneecosim.orchestration.scenario import ScenarioError, load_scenario, parse_override
+from kneecosim.orchestration.scenario import (
+    ScenarioError,
+    check_times,
+    load_scenario,
+    parse_override,
+)
 
 #: Modules under kneecosim.orchestration that add sub-commands with ``register(subparsers)``.
-COMMAND_MODULES: list[str] = []
+COMMAND_MODULES: list[str] = [
+    "sweep", "ssp", "doctor", "kneecosim.tools.geometry", "kneecosim.tools.report"
+]
+
+
+#: ``--debug`` was given: tracebacks of internal errors are shown.
+DEBUG = False
 
 
 class UsageError(Exception):
     """Bad input from the user: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (``kneecosim: error: ...``), like every other bad input."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"kneecosim: error: {message} (see '{self.prog} --help')\n")
 
 
 def fmu_resolver(build_dir: Path | None = None, force: bool = False):
@@ -70,7 +91,13 @@ def load_any(path: Path):
     return loader(path)
 
 
-SCENARIO_LOADERS: dict[str, Any] = {".toml": load_scenario}
+def _load_ssp(path: Path):
+    from kneecosim.orchestration.ssp import load_ssp
+
+    return load_ssp(path)
+
+
+SCENARIO_LOADERS: dict[str, Any] = {".toml": load_scenario, ".ssp": _load_ssp}
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -78,22 +105,32 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     scenario = load_any(Path(args.scenario))
     if args.stop_time is not None:
-        if args.stop_time <= scenario.start_time:
+        if not math.isfinite(args.stop_time) or args.stop_time <= scenario.start_time:
             raise UsageError(
                 f"--stop-time {args.stop_time} must be after the start time {scenario.start_time}"
             )
         scenario.stop_time = args.stop_time
+        try:
+            check_times(scenario)
+        except ScenarioError as exc:
+            raise UsageError(f"--stop-time {args.stop_time}: {exc}") from None
     overrides = parse_overrides(args.set or [])
     out = Path(args.out) if args.out else Path("runs") / scenario.name
+    make_output_folder(out)
     summary = run_scenario(
         scenario,
         out,
         fmu_resolver(args.build_dir),
         overrides,
         progress=not args.quiet and sys.stderr.isatty(),
+        abandon_hung_steps=True,
     )
     status = summary["status"]
-    print(f"{scenario.name}: {status} ({summary.get('message', '')}); results in {out}")
+    line = f"{scenario.name}: {status} ({summary.get('message', '')}); results in {out}"
+    print(line, file=sys.stdout if status == "ok" else sys.stderr, flush=True)
+    for case in summary.get("cases", [summary]):
+        if DEBUG and case.get("traceback"):  # a bug in the master stopped the run
+            print(case["traceback"], file=sys.stderr, end="")
     for case in summary.get("cases", [summary]):
         for crit in case.get("criteria", []):
             mark = "PASS" if crit["passed"] else "FAIL"
@@ -104,11 +141,27 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0 if status == "ok" else 1
 
 
+def make_output_folder(out: Path) -> None:
+    """Create the output folder now, so that a bad --out fails before the run, not after."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".kneecosim-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        where = f" ({exc.filename})" if exc.filename and str(exc.filename) != str(out) else ""
+        raise UsageError(f"--out {out}: cannot write the output folder: {reason}{where}") from None
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="kneecosim", description="FMI co-simulation of knee movement restoration."
     )
     parser.add_argument("--version", action="version", version=f"kneecosim {__version__}")
+    parser.add_argument(
+        "--debug", action="store_true", help="show the Python traceback of an internal error"
+    )
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("build", help="build the kneecosim FMUs (only those out of date)")
@@ -132,22 +185,48 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_run)
 
     for name in COMMAND_MODULES:
-        importlib.import_module(f"kneecosim.orchestration.{name}").register(sub)
+        module = name if "." in name else f"kneecosim.orchestration.{name}"
+        importlib.import_module(module).register(sub)
     return parser
 
 
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run the command line; never lets a Python traceback out unless ``--debug`` is given."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]  # accepted anywhere on the line
+    global DEBUG
+    DEBUG = debug
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
         return int(args.func(args) or 0)
     except (ScenarioError, UsageError, KeyError) as exc:
         message = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
-        print(f"kneecosim: error: {message}", file=sys.stderr)
+        print(f"kneecosim: error: {_one_line(message)}", file=sys.stderr)
+        if debug:
+            traceback.print_exc()
         return 2
     except KeyboardInterrupt:
         print("kneecosim: interrupted", file=sys.stderr)
         return 1
+    except SystemExit as exc:  # argparse: --help, --version, usage errors
+        return exc.code if isinstance(exc.code, int) else int(exc.code is not None)
+    except BrokenPipeError:  # e.g. `kneecosim ... | head`
+        return 1
+    except BaseException as exc:  # noqa: B036 - the last line of defence against tracebacks
+        if debug:
+            traceback.print_exc()
+        print(
+            f"kneecosim: internal error: {type(exc).__name__}: {_one_line(exc)} "
+            "(rerun with --debug for the traceback)",
+            file=sys.stderr,
+        )
+        return 3
 
 
 if __name__ == "__main__":

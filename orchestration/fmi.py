@@ -21,7 +21,7 @@ from fmpy.model_description import ModelDescription, ScalarVariable
 FMI_OK, FMI_WARNING, FMI_DISCARD, FMI_ERROR, FMI_FATAL, FMI_PENDING = range(6)
 STATUS_NAMES = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 
-REAL_TYPES = ("Real", "Float64", "Float32")
+REAL_TYPES = ("Real", "Float64")  # FMI 3 Float32 is kind "float32": not connectable (no buffer)
 INTEGER_TYPES = (
     "Integer",
     "Int8",
@@ -50,7 +50,7 @@ class FmiError(RuntimeError):
     """An FMU call failed; carries the instance, the call and the FMI status."""
 
     def __init__(self, instance: str, call: str, status: int, message: str = "") -> None:
-        self.instance, self.call, self.status = instance, call, status
+        self.instance, self.call, self.status, self.detail = instance, call, status, message
         detail = f": {message}" if message else ""
         super().__init__(
             f"FMU instance '{instance}': {call} returned {STATUS_NAMES.get(status, status)}{detail}"
@@ -71,9 +71,12 @@ class Variable:
     min: float | None
     max: float | None
     description: str | None
+    fmi_type: str = "Real"  # the type element: Real/Integer/... (FMI 2), Float64/Int32/... (FMI 3)
 
 
 def _kind(var: ScalarVariable) -> str:
+    if getattr(var, "dimensions", None):  # an FMI 3 array: not a scalar the master can move
+        return "array"
     if var.type in REAL_TYPES:
         return "real"
     if var.type in INTEGER_TYPES or var.type == "Enumeration":
@@ -105,6 +108,7 @@ def _variable(var: ScalarVariable) -> Variable:
         min=_to_float(var.min),
         max=_to_float(var.max),
         description=var.description,
+        fmi_type=var.type,
     )
 
 
@@ -143,11 +147,20 @@ class FmuFile:
             self._unzipdir = None
 
     def feedthrough(self, output: str) -> list[str]:
-        """Inputs an output depends on directly (all inputs if the FMU does not say)."""
+        """Inputs an output depends on directly. If the FMU does not say (no ``dependencies``
+        in ModelStructure), all its inputs, as an :class:`AssumedFeedthrough` list."""
         deps = self.dependencies.get(output)
         if deps is None:
-            return [n for n, v in self.variables.items() if v.causality == "input"]
+            return AssumedFeedthrough(
+                n for n, v in self.variables.items() if v.causality == "input"
+            )
         return [d for d in deps if self.variables.get(d) and self.variables[d].causality == "input"]
+
+
+class AssumedFeedthrough(list):
+    """Feedthrough the FMU did not declare, assumed to be total (``declared`` is False)."""
+
+    declared = False
 
 
 _PYTHONFMU_KEEPALIVE: list[dict] = []
@@ -333,9 +346,17 @@ class Slave:
 
     def do_step(self, t: float, h: float) -> None:
         if self._fmi3:
-            result = self._guard("doStep", self._slave.doStep, t, h)
-            if result and result[0]:  # eventHandlingNeeded: co-simulation has no event mode here
-                pass
+            # (eventHandlingNeeded, terminateSimulation, earlyReturn, lastSuccessfulTime); with
+            # eventModeUsed and earlyReturnAllowed false only terminateSimulation can matter.
+            result = self._guard("fmi3DoStep", self._slave.doStep, t, h)
+            if result and result[1]:
+                raise FmiError(
+                    self.name,
+                    "fmi3DoStep",
+                    FMI_DISCARD,
+                    f"the FMU asked to terminate the simulation at t={t + h:.6g} s "
+                    f"{self.fault_message()}".strip(),
+                )
             return
         status = self._do_step(self._component, t, h, 1)
         if status > FMI_WARNING:
@@ -348,7 +369,7 @@ class Slave:
             fn = s.setFloat64 if self._fmi3 else s.setReal
             self._guard("setReal", fn, [var.vr], [float(value)])
         elif var.kind == "integer":
-            fn = s.setInt32 if self._fmi3 else s.setInteger
+            fn = getattr(s, f"set{self._int_type(var)}") if self._fmi3 else s.setInteger
             self._guard("setInteger", fn, [var.vr], [int(value)])
         elif var.kind == "boolean":
             self._guard("setBoolean", s.setBoolean, [var.vr], [bool(value)])
@@ -363,7 +384,7 @@ class Slave:
             fn = s.getFloat64 if self._fmi3 else s.getReal
             return self._guard("getReal", fn, [var.vr])[0]
         if var.kind == "integer":
-            fn = s.getInt32 if self._fmi3 else s.getInteger
+            fn = getattr(s, f"get{self._int_type(var)}") if self._fmi3 else s.getInteger
             return self._guard("getInteger", fn, [var.vr])[0]
         if var.kind == "boolean":
             return bool(self._guard("getBoolean", s.getBoolean, [var.vr])[0])
@@ -372,14 +393,27 @@ class Slave:
             return value.decode("utf-8") if isinstance(value, bytes) else value
         raise ValueError(f"variable '{var.name}' has unsupported type {var.kind}")
 
-    # -- FMU state (rollback) --------------------------------------------------------------
+    @staticmethod
+    def _int_type(var: Variable) -> str:
+        """fmpy's FMI 3 accessor suffix for an integer variable (enumerations are Int64)."""
+        return "Int64" if var.fmi_type == "Enumeration" else var.fmi_type
+
+    # -- FMU state (rollback); FMI 2 spells it FMUstate, FMI 3 FMUState ----------------------
     def get_state(self) -> Any:
+        if self._fmi3:
+            return self._guard("fmi3GetFMUState", self._slave.getFMUState)
         return self._guard("getFMUstate", self._slave.getFMUstate)
 
     def set_state(self, state: Any) -> None:
+        if self._fmi3:
+            self._guard("fmi3SetFMUState", self._slave.setFMUState, state)
+            return
         self._guard("setFMUstate", self._slave.setFMUstate, state)
 
     def free_state(self, state: Any) -> None:
+        if self._fmi3:
+            self._guard("fmi3FreeFMUState", self._slave.freeFMUState, state)
+            return
         self._guard("freeFMUstate", self._slave.freeFMUstate, state)
 
 

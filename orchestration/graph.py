@@ -5,17 +5,34 @@ component after the components that feed it wherever the graph allows; a cycle (
 through states, e.g. muscle <-> knee) is broken at the component declared first in the scenario,
 so the declaration order is the user's say in where the loop is cut. A cycle made only of
 *direct-feedthrough* paths (output depends on input within the same instant, per the FMUs'
-ModelStructure) is an algebraic loop, which a fixed-step master cannot resolve: it is reported, never silently stepped.
+ModelStructure) is an algebraic loop, which a fixed-step master cannot resolve: it is reported,
+never silently stepped. An FMU whose ModelStructure gives no ``dependencies`` is assumed to feed
+every input through (FMI 2.0 default), but a loop that closes only through such assumed paths is
+a warning (:class:`AlgebraicLoopWarning`), not an error: many tools omit the attribute although
+their outputs are states, and refusing every feedback loop with them would refuse valid systems.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from typing import Any, TypeVar
 
 from kneecosim.orchestration.scenario import Scenario, ScenarioError
 
 C = TypeVar("C")
+
+
+class AlgebraicLoopWarning(UserWarning):
+    """A loop closes through outputs whose FMUs do not declare their dependencies."""
+
+
+def _declared_only(feedthrough: Callable[[str, str], list[str]]) -> Callable[[str, str], list[str]]:
+    def declared(instance: str, output: str) -> list[str]:
+        deps = feedthrough(instance, output)
+        return deps if getattr(deps, "declared", True) else []
+
+    return declared
 
 
 def _edges(scenario: Scenario) -> dict[str, set[str]]:
@@ -78,12 +95,21 @@ def stepping_order(
     feedthrough: Callable[[str, str], list[str]],
 ) -> list[C]:
     """Gauss–Seidel order of the components (or scenario.order when it is given)."""
-    loop = find_algebraic_loop(scenario, feedthrough)
+    loop = find_algebraic_loop(scenario, _declared_only(feedthrough))
     if loop:
         raise ScenarioError(
             f"{scenario.where}: algebraic loop through direct-feedthrough ports "
             f"{' -> '.join(loop)}; a fixed-step master cannot resolve it (break the loop with "
             "a block that has no direct feedthrough, e.g. a delay)"
+        )
+    loop = find_algebraic_loop(scenario, feedthrough)
+    if loop:
+        warnings.warn(
+            f"{scenario.where}: possible algebraic loop {' -> '.join(loop)}: an FMU on it does "
+            "not declare its output dependencies, so the master assumes direct feedthrough; "
+            "it steps the loop with a one-step delay where it cuts it",
+            AlgebraicLoopWarning,
+            stacklevel=2,
         )
     if scenario.order:
         return [components[name] for name in scenario.order]

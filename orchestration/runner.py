@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -10,7 +11,12 @@ from pathlib import Path
 from typing import Any
 
 from kneecosim.orchestration.master import FmuResolver, RunResult, System
-from kneecosim.orchestration.metrics import MetricError, compute_metrics, evaluate_criteria
+from kneecosim.orchestration.metrics import (
+    KINDS,
+    MetricError,
+    compute_metrics,
+    evaluate_criteria,
+)
 from kneecosim.orchestration.plotting import plot_runs
 from kneecosim.orchestration.recorder import Recorder, write_summary
 from kneecosim.orchestration.scenario import Scenario, ScenarioError, apply_overrides
@@ -38,24 +44,33 @@ def _progress_bar(scenario: Scenario, enabled: bool) -> tuple[Callable[[float], 
     return update, bar
 
 
-def run_single(
-    scenario: Scenario,
-    out_dir: Path | None,
-    resolve_fmu: FmuResolver,
-    progress: bool = False,
-) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Run one scenario; return (summary, recorded arrays). Writes into out_dir if given."""
-    system = System(scenario, resolve_fmu)
-    recorder = Recorder(out_dir / "results.csv" if out_dir else None, system.recorded_names)
-    update, bar = _progress_bar(scenario, progress)
-    try:
-        result: RunResult = system.run(recorder, update)
-    finally:
-        recorder.close()
-        if bar is not None:
-            bar.close()
-        system.free()
-    data = recorder.arrays()
+def warn(message: str) -> None:
+    """A warning for the user: one line on stderr."""
+    print(f"kneecosim: warning: {' '.join(message.split())}", file=sys.stderr, flush=True)
+
+
+def check_metric_declarations(scenario: Scenario, columns: list[str]) -> None:
+    """Metric declarations that cannot fit the recorded columns fail before the run, not after."""
+    known = set(columns) | {"time"}
+    for i, spec in enumerate(scenario.metrics):
+        if not isinstance(spec, dict) or not spec.get("name") or not spec.get("kind"):
+            raise ScenarioError(f"{scenario.where}: metrics[{i}] needs a name and a kind")
+        kind, name = spec["kind"], spec["name"]
+        if kind != "ratio" and kind not in KINDS:
+            raise ScenarioError(
+                f"{scenario.where}: metric '{name}': unknown kind '{kind}' "
+                f"(known: ratio, {', '.join(KINDS)})"
+            )
+        for key in ("signal", "reference"):
+            column = spec.get(key)
+            if column is not None and column not in known:
+                raise ScenarioError(
+                    f"{scenario.where}: metric '{name}': {key} '{column}' is not recorded "
+                    f"(recorded: {', '.join(columns)})"
+                )
+
+
+def _summary(scenario: Scenario, system: System, result: RunResult, rows: int) -> dict[str, Any]:
     summary: dict[str, Any] = {
         "scenario": scenario.name,
         "file": scenario.where,
@@ -63,6 +78,7 @@ def run_single(
         "message": result.message,
         "failed_instance": result.failed_instance,
         "failed_time": result.failed_time,
+        "fault": result.fault,
         "start_time": scenario.start_time,
         "stop_time": scenario.stop_time,
         "end_time": result.end_time,
@@ -70,7 +86,7 @@ def run_single(
         "algorithm": scenario.algorithm,
         "order": [c.name for c in system.order],
         "steps": result.steps,
-        "rows": len(recorder.rows),
+        "rows": rows,
         "wall_time": result.wall_time,
         "real_time_factor": (result.end_time - scenario.start_time) / result.wall_time
         if result.wall_time > 0
@@ -80,16 +96,87 @@ def run_single(
             f"input {n} is not connected and has no start value" for n in system.unconnected_inputs
         ],
     }
+    if result.status != "ok":
+        summary["fmu_log"] = result.fmu_log
+        if result.traceback:
+            summary["traceback"] = result.traceback
+    return summary
+
+
+def _abandon(scenario: Scenario, out_dir: Path | None, recorder: Recorder, system: System):
+    """The watchdog's last resort for a step stuck in native code: keep the results, exit 1."""
+
+    def on_hang(make_result) -> None:
+        try:
+            result = make_result()
+            recorder.close()  # whole rows: the main thread is stuck inside the FMU, not writing
+            summary = _summary(scenario, system, result, len(recorder.rows))
+            if out_dir is not None:
+                write_summary(out_dir / "summary.json", summary)
+            line = f"{scenario.name}: failed ({result.message}); results in {out_dir}"
+            print(line, file=sys.stderr, flush=True)
+            for fmu in system.files:
+                fmu.cleanup()
+        finally:
+            os._exit(1)  # the stuck step cannot be freed; the process ends with it
+
+    return on_hang
+
+
+def run_single(
+    scenario: Scenario,
+    out_dir: Path | None,
+    resolve_fmu: FmuResolver,
+    progress: bool = False,
+    abandon_hung_steps: bool = False,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Run one scenario; return (summary, recorded arrays). Writes into out_dir if given.
+
+    A failed or interrupted run still returns (status in the summary): the rows recorded up to
+    the failing step are in results.csv and the arrays. ``abandon_hung_steps`` lets the step
+    watchdog end the process (exit status 1, files written) when a step is stuck in native code
+    past ``simulation.step_timeout`` (for the CLI; a library caller would rather wait).
+    """
+    system = System(scenario, resolve_fmu)
+    try:
+        missing = system.unconnected_inputs
+        if missing:
+            warn(
+                f"{scenario.where}: input{'s' if len(missing) > 1 else ''} {', '.join(missing)} "
+                f"{'are' if len(missing) > 1 else 'is'} not connected and "
+                f"{'have' if len(missing) > 1 else 'has'} no start value (the FMU gets NaN)"
+            )
+        check_metric_declarations(scenario, system.recorded_names)
+        recorder = Recorder(out_dir / "results.csv" if out_dir else None, system.recorded_names)
+    except BaseException:
+        system.free()
+        raise
+    update, bar = _progress_bar(scenario, progress)
+    on_hang = _abandon(scenario, out_dir, recorder, system) if abandon_hung_steps else None
+    try:
+        result: RunResult = system.run(recorder, update, on_hang)
+    finally:
+        recorder.close()
+        if bar is not None:
+            bar.close()
+        system.free()
+    data = recorder.arrays()
+    summary = _summary(scenario, system, result, len(recorder.rows))
+    metric_error = None
     if result.status == "ok":
         try:
             metrics = compute_metrics(scenario.metrics, data)
-        except MetricError as exc:
-            raise ScenarioError(f"{scenario.where}: {exc}") from None
-        summary["metrics"] = metrics
-        summary["criteria"] = evaluate_criteria(scenario.criteria, metrics)
-        summary["all_criteria_passed"] = all(c["passed"] for c in summary["criteria"])
+            summary["metrics"] = metrics
+            summary["criteria"] = evaluate_criteria(scenario.criteria, metrics)
+            summary["all_criteria_passed"] = all(c["passed"] for c in summary["criteria"])
+        except (MetricError, KeyError, TypeError, ValueError) as exc:
+            text = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+            metric_error = ScenarioError(f"{scenario.where}: metrics/criteria: {text}")
+            summary["metrics_error"] = str(metric_error)
     if out_dir is not None:
         write_summary(out_dir / "summary.json", summary)
+    if metric_error is not None:
+        raise metric_error
     return summary, data
 
 
@@ -100,6 +187,7 @@ def run_scenario(
     overrides: dict[str, Any] | None = None,
     progress: bool = False,
     figure: bool = True,
+    abandon_hung_steps: bool = False,
 ) -> dict[str, Any]:
     """Run a scenario, or each of its ``[[cases]]`` into ``out_dir/<case>/``; draw the figure."""
     overrides = overrides or {}
@@ -107,7 +195,7 @@ def run_scenario(
     if not scenario.cases:
         sc = copy.deepcopy(scenario)
         apply_overrides(sc, overrides)
-        summary, data = run_single(sc, out_dir, resolve_fmu, progress)
+        summary, data = run_single(sc, out_dir, resolve_fmu, progress, abandon_hung_steps)
         runs = [(sc.name, data)] if summary["status"] == "ok" or len(data["time"]) > 1 else []
     else:
         runs, cases = [], []
@@ -116,11 +204,15 @@ def run_scenario(
             apply_overrides(sc, case.set, where=f"case '{case.name}'")
             apply_overrides(sc, overrides)
             sc.name = f"{scenario.name}/{case.name}"
-            case_summary, data = run_single(sc, out_dir / case.name, resolve_fmu, progress)
+            case_summary, data = run_single(
+                sc, out_dir / case.name, resolve_fmu, progress, abandon_hung_steps
+            )
             case_summary["case"] = case.name
             case_summary["label"] = case.label
             cases.append(case_summary)
             runs.append((case.label, data))
+            if case_summary["status"] == "interrupted":
+                break  # Ctrl-C ends the whole command, not one case
         failed = [c for c in cases if c["status"] != "ok"]
         summary = {
             "scenario": scenario.name,
@@ -135,6 +227,12 @@ def run_scenario(
         }
         write_summary(out_dir / "summary.json", summary)
     if figure and scenario.plot.get("panels") and runs:
-        summary["figure"] = str(plot_runs(scenario.plot, runs, out_dir / "figure.png"))
+        try:
+            summary["figure"] = str(plot_runs(scenario.plot, runs, out_dir / "figure.png"))
+        except Exception as exc:  # noqa: BLE001 - a bad figure must not lose the results
+            problem = f"{type(exc).__name__}: {exc}"
+            if summary["status"] == "ok":
+                raise ScenarioError(f"{scenario.where}: [plot]: {problem}") from exc
+            warn(f"{scenario.where}: no figure of the failed run ({type(exc).__name__}: {exc})")
         write_summary(out_dir / "summary.json", summary)
     return summary

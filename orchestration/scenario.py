@@ -23,6 +23,7 @@ events, what to record, metrics to compute and a figure layout. Format (see ``sc
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,6 +41,8 @@ class Component:
     fmu: str  # kneecosim FMU name or path
     step: float | None  # None: the base step
     parameters: dict[str, Any] = field(default_factory=dict)
+    #: where a parameter value came from when not the scenario file ("--set", "case 'x'")
+    sources: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -108,6 +111,17 @@ class Scenario:
 
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
+SIMULATION_KEYS = {
+    "name",
+    "description",
+    "start_time",
+    "stop_time",
+    "step",
+    "algorithm",
+    "output_interval",
+    "step_timeout",
+    "order",
+}
 
 
 def _split_name(text: str, where: str, what: str) -> tuple[str, str]:
@@ -150,12 +164,70 @@ def load_scenario(path: str | Path) -> Scenario:
     if not path.exists():
         raise ScenarioError(f"{path}: no such scenario file")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: TOML syntax error: {exc}") from None
+        text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{path}: not a UTF-8 text file ({exc.reason})") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read the scenario: {exc.strerror or exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(toml_error_line(path, exc)) from None
     return scenario_from_dict(data, path)
+
+
+_TOML_POSITION = re.compile(r"\s*\(at line (\d+), column (\d+)\)$")
+
+
+def toml_error_line(path: Path, exc: tomllib.TOMLDecodeError) -> str:
+    """``file:line:column: TOML syntax error: ...`` from tomllib's message."""
+    message = str(exc)
+    found = _TOML_POSITION.search(message)
+    if found is None:  # e.g. "at end of document"
+        return f"{path}: TOML syntax error: {message}"
+    line, column = found.groups()
+    return f"{path}:{line}:{column}: TOML syntax error: {message[: found.start()]}"
+
+
+def _table(value: Any, where: str, what: str) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise ScenarioError(f"{where}: {what} must be a table, got {value!r:.60}")
+    return value
+
+
+def _list(value: Any, where: str, what: str, of_tables: bool = False) -> list[Any]:
+    if not isinstance(value, list):
+        raise ScenarioError(f"{where}: {what} must be a list, got {value!r:.60}")
+    if of_tables:
+        for i, item in enumerate(value):
+            _table(item, where, f"{what}[{i}]")
+    return value
+
+
+def _multiple(value: float, base: float) -> bool:
+    """True when value is an integer multiple (>= 1) of base, up to rounding."""
+    ratio = value / base
+    return round(ratio) >= 1 and abs(ratio - round(ratio)) <= 1e-9 * max(1.0, ratio)
+
+
+def check_times(scenario: Scenario) -> None:
+    """Start, stop, step and output interval fit together (also after --stop-time)."""
+    where, start, stop = scenario.where, scenario.start_time, scenario.stop_time
+    step = scenario.step
+    if not math.isfinite(stop) or stop <= start:
+        raise ScenarioError(
+            f"{where}: simulation.stop_time ({stop}) must be after start_time ({start})"
+        )
+    if not _multiple(stop - start, step):
+        raise ScenarioError(
+            f"{where}: simulation.stop_time - start_time = {stop - start:.12g} s is not an "
+            f"integer multiple of the step {step} s"
+        )
+    if not _multiple(scenario.output_interval, step):
+        raise ScenarioError(
+            f"{where}: simulation.output_interval {scenario.output_interval} s is not an "
+            f"integer multiple of the step {step} s"
+        )
 
 
 def scenario_from_dict(data: dict[str, Any], path: Path | None = None) -> Scenario:
@@ -177,7 +249,13 @@ def scenario_from_dict(data: dict[str, Any], path: Path | None = None) -> Scenar
             f"{where}: unknown section(s) {', '.join(sorted(unknown))} "
             f"(expected {', '.join(sorted(known))})"
         )
-    sim = data.get("simulation", {})
+    sim = _table(data.get("simulation", {}), where, "[simulation]")
+    unknown_keys = set(sim) - SIMULATION_KEYS
+    if unknown_keys:
+        raise ScenarioError(
+            f"{where}: [simulation]: unknown key(s) {', '.join(sorted(unknown_keys))} "
+            f"(expected {', '.join(sorted(SIMULATION_KEYS))})"
+        )
     start = _number(sim.get("start_time", 0.0), where, "simulation.start_time")
     stop = _number(sim.get("stop_time", 10.0), where, "simulation.stop_time")
     if stop <= start:
@@ -202,6 +280,11 @@ def scenario_from_dict(data: dict[str, Any], path: Path | None = None) -> Scenar
         raise ScenarioError(f"{where}: the scenario needs at least one [components.NAME] table")
     components: dict[str, Component] = {}
     for name, spec in comps_raw.items():
+        if not name or "." in name or name != name.strip():
+            raise ScenarioError(
+                f"{where}: component name {name!r} must be non-empty, without '.' or spaces "
+                "at its ends (connections write instance.variable)"
+            )
         if not isinstance(spec, dict) or "fmu" not in spec:
             raise ScenarioError(f"{where}: component '{name}' needs an fmu = \"...\" entry")
         extra = set(spec) - {"fmu", "step", "parameters"}
@@ -213,8 +296,7 @@ def scenario_from_dict(data: dict[str, Any], path: Path | None = None) -> Scenar
         comp_step = spec.get("step")
         if comp_step is not None:
             comp_step = _number(comp_step, where, f"components.{name}.step", positive=True)
-            ratio = comp_step / step
-            if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+            if not _multiple(comp_step, step):
                 raise ScenarioError(
                     f"{where}: component '{name}': step {comp_step} s is not an integer "
                     f"multiple of the base step {step} s"
@@ -224,12 +306,17 @@ def scenario_from_dict(data: dict[str, Any], path: Path | None = None) -> Scenar
             raise ScenarioError(f"{where}: components.{name}.parameters must be a table")
         components[name] = Component(name, str(spec["fmu"]), comp_step, dict(params))
 
-    connections = [_parse_connection(c, where) for c in data.get("connections", [])]
+    connections_raw = _list(data.get("connections", []), where, "connections")
+    connections = [_parse_connection(c, where) for c in connections_raw]
     events = []
-    for i, ev in enumerate(data.get("events", [])):
+    for i, ev in enumerate(_list(data.get("events", []), where, "events")):
         if not isinstance(ev, dict) or "time" not in ev or not isinstance(ev.get("set"), dict):
             raise ScenarioError(f"{where}: events[{i}] needs time = ... and set = {{...}}")
         t = _number(ev["time"], where, f"events[{i}].time")
+        if t < start:
+            raise ScenarioError(
+                f"{where}: events[{i}] at t={t} s is before the start time {start} s"
+            )
         for key in ev["set"]:
             _split_name(key, where, f"events[{i}] variable")
         events.append(Event(t, dict(ev["set"])))
@@ -243,16 +330,17 @@ def scenario_from_dict(data: dict[str, Any], path: Path | None = None) -> Scenar
             _split_name(r, where, "recorded variable")
 
     cases = []
-    for i, c in enumerate(data.get("cases", [])):
+    for i, c in enumerate(_list(data.get("cases", []), where, "cases")):
         if not isinstance(c, dict) or "name" not in c:
             raise ScenarioError(f"{where}: cases[{i}] needs a name")
-        overrides = c.get("set", {})
+        overrides = _table(c.get("set", {}), where, f"cases[{i}].set")
         for key in overrides:
             _split_name(key, where, f"cases[{i}] variable")
         cases.append(Case(str(c["name"]), str(c.get("label", c["name"])), dict(overrides)))
 
     order = sim.get("order")
     if order is not None:
+        _list(order, where, "simulation.order")
         missing = [n for n in order if n not in components]
         if missing or len(set(order)) != len(components):
             raise ScenarioError(
@@ -260,7 +348,7 @@ def scenario_from_dict(data: dict[str, Any], path: Path | None = None) -> Scenar
                 f"(components: {', '.join(components)})"
             )
 
-    return Scenario(
+    scenario = Scenario(
         path=path,
         name=str(sim.get("name", path.stem if path else "scenario")),
         description=str(sim.get("description", "")),
@@ -273,14 +361,16 @@ def scenario_from_dict(data: dict[str, Any], path: Path | None = None) -> Scenar
         connections=connections,
         events=events,
         record=record,
-        metrics=list(data.get("metrics", [])),
-        criteria=list(data.get("criteria", [])),
-        plot=dict(data.get("plot", {})),
+        metrics=list(_list(data.get("metrics", []), where, "metrics", of_tables=True)),
+        criteria=list(_list(data.get("criteria", []), where, "criteria", of_tables=True)),
+        plot=dict(_table(data.get("plot", {}), where, "[plot]")),
         cases=cases,
         order=list(order) if order else None,
         step_timeout=step_timeout,
         raw=data,
     )
+    check_times(scenario)
+    return scenario
 
 
 def parse_override(text: str) -> tuple[str, str, Any]:
@@ -307,3 +397,4 @@ def apply_overrides(scenario: Scenario, overrides: dict[str, Any], where: str = 
                 f"(components: {', '.join(scenario.components)})"
             )
         scenario.components[instance].parameters[variable] = value
+        scenario.components[instance].sources[variable] = f"{where} {key}"

@@ -1,0 +1,241 @@
+"""Native C FMUs: compile C sources against fmpy's FMI headers into an FMI 2.0/3.0 CS archive.
+
+``kneecosim build KneeJointC`` makes the knee plant a second time, in C
+(``native/knee_joint.c``), with no Python at run time. Its interface is generated from the SAME
+:class:`~kneecosim.fmus.base.Var` declarations as the Python adapter: a header of value
+references and start values (``<name>_vars.h``, written at build time) and the
+modelDescription.xml (pythonfmu's ``to_xml`` of the adapter, completed by
+:mod:`kneecosim.fmus.model_description`). Rename or reorder a variable in the adapter and the C
+build follows or fails to compile; it cannot silently drift.
+
+The helpers (:func:`compile_shared`, :func:`package_fmu`) also build the tiny foreign FMUs the
+tests use. Compiler: ``$CC``, else ``cc``/``gcc``/``clang`` on PATH.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import uuid
+import zipfile
+from collections.abc import Iterable
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+NATIVE_DIR = Path(__file__).resolve().parent / "native"
+
+#: C compiler flags: strict IEEE double arithmetic (no FMA contraction, no fast-math), so the C
+#: plant computes the same bits as the Python one for the same sequence of operations.
+CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math", "-Wall")
+
+
+class NativeBuildError(RuntimeError):
+    """The C compiler is missing or failed; the message says which and why."""
+
+
+def fmi_headers_dir() -> Path:
+    """The FMI 2.0 / 3.0 headers fmpy ships (``fmpy/c-code``)."""
+    import fmpy
+
+    path = Path(fmpy.__file__).resolve().parent / "c-code"
+    if not (path / "fmi2Functions.h").exists():
+        raise NativeBuildError(f"fmpy's FMI headers not found in {path}")
+    return path
+
+
+def find_compiler() -> str | None:
+    """``$CC`` or the first of cc, gcc, clang on PATH (None if there is none)."""
+    env = os.environ.get("CC")
+    if env and shutil.which(env):
+        return shutil.which(env)
+    for name in ("cc", "gcc", "clang"):
+        found = shutil.which(name)
+        if found:
+            return found
+    return None
+
+
+def platform_folder(fmi_version: str = "2.0") -> str:
+    """binaries/<folder> for this machine (FMI 2: linux64..., FMI 3: x86_64-linux...)."""
+    machine = platform.machine().lower()
+    system = platform.system().lower()
+    if fmi_version.startswith("3"):
+        arch = {"amd64": "x86_64", "arm64": "aarch64"}.get(machine, machine)
+        return f"{arch}-{ {'darwin': 'darwin', 'windows': 'windows'}.get(system, 'linux') }"
+    bits = "64" if machine in ("x86_64", "amd64", "aarch64", "arm64") else "32"
+    return {"darwin": "darwin", "windows": "win"}.get(system, "linux") + bits
+
+
+def shared_library_suffix() -> str:
+    return {"Darwin": ".dylib", "Windows": ".dll"}.get(platform.system(), ".so")
+
+
+def compile_shared(
+    sources: Iterable[Path], output: Path, include_dirs: Iterable[Path] = (), defines=()
+) -> Path:
+    """Compile C sources into a shared library with the system compiler."""
+    cc = find_compiler()
+    if cc is None:
+        raise NativeBuildError("no C compiler found (set $CC, or install cc/gcc/clang)")
+    cmd = [cc, *CFLAGS, f"-I{fmi_headers_dir()}"]
+    cmd += [f"-I{d}" for d in include_dirs]
+    cmd += [f"-D{d}" for d in defines]
+    cmd += ["-o", str(output), *map(str, sources), "-lm"]
+    result = subprocess.run(cmd, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise NativeBuildError(
+            f"C compilation failed ({' '.join(cmd)}):\n{result.stderr.strip() or result.stdout}"
+        )
+    return output
+
+
+def package_fmu(
+    fmu_path: Path,
+    model_description: bytes,
+    library: Path,
+    model_identifier: str,
+    fmi_version: str = "2.0",
+    sources: Iterable[Path] = (),
+) -> Path:
+    """Zip modelDescription.xml, binaries/<platform>/<id><ext> and sources/ into an FMU."""
+    fmu_path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = fmu_path.with_suffix(".fmu.tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("modelDescription.xml", model_description)
+        binary = f"binaries/{platform_folder(fmi_version)}/{model_identifier}"
+        zf.write(library, binary + shared_library_suffix())
+        for src in sources:
+            zf.write(src, f"sources/{Path(src).name}")
+    os.replace(tmp, fmu_path)
+    return fmu_path
+
+
+# -- the native plant: interface generated from the Python adapter ----------------------------
+def _c_name(name: str) -> str:
+    if not name.replace("_", "").isalnum() or name[0].isdigit():
+        raise NativeBuildError(f"variable name '{name}' is not a C identifier")
+    return name
+
+
+def variables_header(adapter: type, model_identifier: str, guid: str) -> str:
+    """``#define VR_<name>``, ``START_<name>`` for every variable, in declaration order."""
+    lines = [
+        f"/* Generated by kneecosim.fmus.native_fmu from {adapter.__module__}."
+        f"{adapter.__name__}.VARIABLES: do not edit. */",
+        f"#ifndef {model_identifier.upper()}_VARS_H",
+        f"#define {model_identifier.upper()}_VARS_H",
+        f'#define MODEL_IDENTIFIER_STRING "{model_identifier}"',
+        f'#define MODEL_GUID "{guid}"',
+        f"#define N_REALS {len(adapter.VARIABLES)}",
+    ]
+    for vr, var in enumerate(adapter.VARIABLES):
+        if var.kind != "real":
+            raise NativeBuildError(
+                f"{adapter.__name__}.{var.name}: the native plant supports Real variables only"
+            )
+        name = _c_name(var.name)
+        lines.append(f"#define VR_{name} {vr}u")
+        lines.append(f"#define START_{name} {float(var.start)!r}")
+    # per value reference: causality p/i/o and variability f(ixed)/t(unable)/c(ontinuous)
+    causality = "".join(v.causality[0] for v in adapter.VARIABLES)
+    variability = "".join(v.variability[0] for v in adapter.VARIABLES)
+    starts = ", ".join(f"START_{v.name}" for v in adapter.VARIABLES)
+    lines.append(f'#define CAUSALITY "{causality}"')
+    lines.append(f'#define VARIABILITY "{variability}"')
+    lines.append(f"#define START_VALUES {{ {starts} }}")
+    lines.append("#endif")
+    return "\n".join(lines) + "\n"
+
+
+def native_model_description(adapter: type, model_identifier: str, guid: str) -> bytes:
+    """The adapter's modelDescription.xml (as a pythonfmu build writes and completes it),
+    renamed to the native model identifier."""
+    from kneecosim.fmus.build import BUILD_OPTIONS
+    from kneecosim.fmus.model_description import complete_description
+
+    instance = adapter(instance_name="native_description")
+    root = instance.to_xml({k: v for k, v in BUILD_OPTIONS.items()})
+    root.set("modelName", model_identifier)
+    root.set("guid", guid)
+    root.set("generationTool", "kneecosim native C build (fmus/native_fmu.py)")
+    cs = root.find("CoSimulation")
+    assert cs is not None
+    cs.set("modelIdentifier", model_identifier)
+    cs.set("canNotUseMemoryManagementFunctions", "true")
+    cs.set("canBeInstantiatedOnlyOncePerProcess", "false")
+    text = complete_description(ET.tostring(root, encoding="UTF-8"), adapter)
+    root = ET.fromstring(text)  # make the description say it is the C implementation
+    root.set("description", f"Native C implementation. {root.get('description', '')}".strip())
+    body = ET.tostring(root, encoding="unicode")
+    return ('<?xml version="1.0" encoding="UTF-8"?>\n' + body).encode("utf-8")
+
+
+def build_native_fmu(name: str, adapter: type, source: str, fmu_path: Path) -> Path:
+    """Compile ``native/<source>`` with the adapter's generated header into ``fmu_path``."""
+    src = NATIVE_DIR / source
+    if not src.exists():
+        raise NativeBuildError(f"native source {src} does not exist")
+    digest = hashlib.sha256(src.read_bytes() + variables_header(adapter, name, "").encode())
+    guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"kneecosim:{name}:{digest.hexdigest()}"))
+    with tempfile.TemporaryDirectory(prefix=f"kneecosim_{name}_") as tmp:
+        tmp_path = Path(tmp)
+        header = tmp_path / f"{Path(source).stem}_vars.h"
+        header.write_text(variables_header(adapter, name, guid))
+        library = compile_shared(
+            [src], tmp_path / f"{name}{shared_library_suffix()}", include_dirs=[tmp_path]
+        )
+        return package_fmu(
+            fmu_path,
+            native_model_description(adapter, name, guid),
+            library,
+            name,
+            sources=[src, header],
+        )
+
+
+# -- small foreign FMUs from C source text (the tests' "other tools") ---------------------------
+def stub_source(function_names: Iterable[str], status: int = 3) -> str:
+    """C source defining each function as ``int name(void) { return status; }``.
+
+    For FMI functions an FMU does not support but a loader looks up by name (fmpy resolves every
+    function of the standard when it loads a library): compiled in a translation unit of its own,
+    without the FMI headers, each returns ``status`` (3 = fmi2Error / fmi3Error) if ever called.
+    """
+    lines = ["/* Unsupported FMI functions: each returns an error status. */"]
+    for name in sorted(set(function_names)):
+        lines.append(f"int {name}(void) {{ return {int(status)}; }}")
+    return "\n".join(lines) + "\n"
+
+
+def build_c_fmu(
+    fmu_path: Path,
+    model_identifier: str,
+    model_description: str | bytes,
+    sources: dict[str, str],
+    fmi_version: str = "2.0",
+    stubs: Iterable[str] = (),
+) -> Path:
+    """Compile C sources (file name -> text) and package them with a modelDescription.xml."""
+    with tempfile.TemporaryDirectory(prefix=f"kneecosim_{model_identifier}_") as tmp:
+        tmp_path = Path(tmp)
+        files = []
+        for name, text in sources.items():
+            (tmp_path / name).write_text(text)
+            files.append(tmp_path / name)
+        stub_list = list(stubs)
+        if stub_list:
+            (tmp_path / "stubs.c").write_text(stub_source(stub_list))
+            files.append(tmp_path / "stubs.c")
+        library = compile_shared(
+            files, tmp_path / f"{model_identifier}{shared_library_suffix()}", [tmp_path]
+        )
+        xml = model_description
+        if isinstance(xml, str):
+            xml = xml.encode("utf-8")
+        return package_fmu(
+            Path(fmu_path), xml, library, model_identifier, fmi_version, sources=files
+        )

@@ -1,0 +1,475 @@
+"""SSP 1.0 packages in and out: ``kneecosim export-ssp`` and ``kneecosim run X.ssp``.
+
+An exported package (a zip) holds ``SystemStructure.ssd`` and the FMUs in ``resources/``. The SSD
+is what any SSP tool reads: one component per instance (its FMU, connectors for its inputs and
+outputs, its parameter values inline as an SSV ``ParameterSet``), the connections, the units, and
+``DefaultExperiment`` (start and stop time). Two annotations carry the rest:
+
+- ``com.opensimulationplatform`` (read by libcosim): the fixed-step algorithm with the base step,
+  and each component's own step as ``osp:StepSizeHint`` (a multiple of the base step);
+- ``org.kneecosim.scenario``: what SSP has no element for (coupling algorithm, output interval,
+  scheduled events, recorded variables, metrics, criteria, figure, cases), as JSON.
+
+Loading reads the SSD as the authority (a hand-edited SSD or one from another tool runs too) and
+takes the rest from the kneecosim annotation when present; without it the coupling is Jacobi (the
+OSP fixed-step semantics) and every output is recorded. The FMUs are extracted to a temporary
+folder removed when the process ends.
+"""
+
+from __future__ import annotations
+
+import argparse
+import atexit
+import hashlib
+import json
+import math
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+from xml.etree import ElementTree as ET
+
+import fmpy
+
+from kneecosim import __version__
+from kneecosim.orchestration.scenario import Scenario, ScenarioError, scenario_from_dict
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+    "kc": "urn:kneecosim:ssp:1",
+}
+for _prefix, _uri in NS.items():  # libcosim matches the prefixes literally ("ssd:System")
+    ET.register_namespace(_prefix, _uri)
+
+SSD_NAME = "SystemStructure.ssd"
+OSP_ANNOTATION = "com.opensimulationplatform"
+KNEECOSIM_ANNOTATION = "org.kneecosim.scenario"
+_SSV_TYPES = {"real": "Real", "integer": "Integer", "boolean": "Boolean", "string": "String"}
+_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+def _q(tag: str) -> str:
+    prefix, name = tag.split(":")
+    return f"{{{NS[prefix]}}}{name}"
+
+
+def _sub(parent: ET.Element, tag: str, **attrs: str) -> ET.Element:
+    return ET.SubElement(parent, _q(tag), {k: v for k, v in attrs.items() if v is not None})
+
+
+def _num(value: float) -> str:
+    return repr(float(value))
+
+
+def _kind(var: Any) -> str:
+    t = var.type
+    if t in ("Real", "Float64", "Float32"):
+        return "real"
+    if t == "Boolean":
+        return "boolean"
+    if t == "String":
+        return "string"
+    return "integer"
+
+
+# -- export ------------------------------------------------------------------------------------
+def _ssv_value(value: Any, kind: str) -> tuple[str, str]:
+    if kind == "real":
+        return "Real", _num(value)
+    if kind == "integer":
+        return "Integer", str(int(value))
+    if kind == "boolean":
+        return "Boolean", "true" if value else "false"
+    return "String", str(value)
+
+
+def _annotation(parent: ET.Element, kind: str) -> ET.Element:
+    annotations = parent.find(_q("ssd:Annotations"))
+    if annotations is None:
+        annotations = _sub(parent, "ssd:Annotations")
+    return _sub(annotations, "ssc:Annotation", type=kind)
+
+
+def _resource_names(scenario: Scenario, paths: dict[str, Path]) -> dict[str, str]:
+    """Component -> resources/<file>.fmu, one file per distinct FMU, no name clashes."""
+    by_digest: dict[str, str] = {}
+    taken: set[str] = set()
+    names: dict[str, str] = {}
+    for comp in scenario.components.values():
+        path = paths[comp.name]
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+        if digest not in by_digest:
+            name = path.name
+            if name in taken:
+                name = f"{comp.name}_{path.name}"
+            taken.add(name)
+            by_digest[digest] = name
+        names[comp.name] = by_digest[digest]
+    return names
+
+
+def _extras(scenario: Scenario) -> dict[str, Any]:
+    """Everything of the scenario that SSP has no element for (JSON, exact floats)."""
+    sim = dict(scenario.raw.get("simulation", {}))
+    sim.update(
+        name=scenario.name,
+        description=scenario.description,
+        algorithm=scenario.algorithm,
+        output_interval=scenario.output_interval,
+    )
+    for key in ("start_time", "stop_time", "step"):  # the SSD holds these
+        sim.pop(key, None)
+    if scenario.step_timeout is not None:
+        sim["step_timeout"] = scenario.step_timeout
+    if scenario.order:
+        sim["order"] = list(scenario.order)
+    extras: dict[str, Any] = {
+        "simulation": sim,
+        "events": [{"time": ev.time, "set": dict(ev.values)} for ev in scenario.events],
+        "metrics": scenario.metrics,
+        "criteria": scenario.criteria,
+        "plot": scenario.plot,
+        "cases": [{"name": c.name, "label": c.label, "set": dict(c.set)} for c in scenario.cases],
+    }
+    if scenario.record is not None:
+        extras["record"] = list(scenario.record)
+    return extras
+
+
+def build_ssd(scenario: Scenario, fmu_paths: dict[str, Path], resources: dict[str, str]) -> bytes:
+    """SystemStructure.ssd for a scenario whose components use the given FMU files."""
+    root = ET.Element(
+        _q("ssd:SystemStructureDescription"),
+        {
+            "version": "1.0",
+            "name": scenario.name,
+            "generationTool": f"kneecosim {__version__}",
+        },
+    )
+    system = _sub(root, "ssd:System", name=scenario.name, description=scenario.description or None)
+    elements = _sub(system, "ssd:Elements")
+    units: dict[str, dict[str, str]] = {}
+    for comp in scenario.components.values():
+        md = fmpy.read_model_description(str(fmu_paths[comp.name]))
+        for unit in md.unitDefinitions:
+            base = unit.baseUnit
+            attrs = {}
+            if base is not None:
+                attrs = {k: str(getattr(base, k)) for k in _BASE_UNITS if getattr(base, k, 0)}
+                if getattr(base, "factor", 1.0) not in (None, 1.0):
+                    attrs["factor"] = _num(base.factor)
+                if getattr(base, "offset", 0.0) not in (None, 0.0):
+                    attrs["offset"] = _num(base.offset)
+            units.setdefault(unit.name, attrs)
+        variables = {v.name: v for v in md.modelVariables}
+        element = _sub(
+            elements,
+            "ssd:Component",
+            name=comp.name,
+            type="application/x-fmu-sharedlibrary",
+            source=f"resources/{resources[comp.name]}",
+        )
+        connectors = _sub(element, "ssd:Connectors")
+        for var in md.modelVariables:
+            if var.causality not in ("input", "output"):
+                continue
+            connector = _sub(connectors, "ssd:Connector", name=var.name, kind=var.causality)
+            type_name = _SSV_TYPES[_kind(var)]
+            unit = var.unit or (var.declaredType.unit if var.declaredType is not None else None)
+            _sub(connector, f"ssc:{type_name}", unit=unit if type_name == "Real" else None)
+        if not len(connectors):
+            element.remove(connectors)
+        if comp.parameters:
+            bindings = _sub(element, "ssd:ParameterBindings")
+            binding = _sub(bindings, "ssd:ParameterBinding")
+            values = _sub(binding, "ssd:ParameterValues")
+            pset = _sub(values, "ssv:ParameterSet", version="1.0", name=comp.name)
+            params = _sub(pset, "ssv:Parameters")
+            for name, value in comp.parameters.items():
+                var = variables.get(name)
+                if var is None:
+                    raise ScenarioError(
+                        f"{scenario.where}: parameter {comp.name}.{name}: FMU "
+                        f"{fmu_paths[comp.name].name} has no variable '{name}'"
+                    )
+                type_name, text = _ssv_value(value, _kind(var))
+                param = _sub(params, "ssv:Parameter", name=name)
+                _sub(param, f"ssv:{type_name}", value=text)
+        if comp.step is not None:
+            osp = _annotation(element, OSP_ANNOTATION)
+            _sub(osp, "osp:StepSizeHint", value=_num(comp.step))
+    if scenario.connections:
+        connections = _sub(system, "ssd:Connections")
+        for con in scenario.connections:
+            src_inst, src_var = con.source.split(".", 1)
+            dst_inst, dst_var = con.target.split(".", 1)
+            _sub(
+                connections,
+                "ssd:Connection",
+                startElement=src_inst,
+                startConnector=src_var,
+                endElement=dst_inst,
+                endConnector=dst_var,
+            )
+    if units:
+        unit_list = _sub(root, "ssd:Units")
+        for name, attrs in units.items():
+            unit = _sub(unit_list, "ssc:Unit", name=name)
+            _sub(unit, "ssc:BaseUnit", **attrs)
+    experiment = _sub(
+        root,
+        "ssd:DefaultExperiment",
+        startTime=_num(scenario.start_time),
+        stopTime=_num(scenario.stop_time),
+    )
+    osp = _annotation(experiment, OSP_ANNOTATION)
+    algorithm = _sub(osp, "osp:Algorithm")
+    _sub(algorithm, "osp:FixedStepAlgorithm", baseStepSize=_num(scenario.step))
+    payload = _sub(_annotation(root, KNEECOSIM_ANNOTATION), "kc:Scenario", format="json")
+    payload.text = json.dumps(_extras(scenario), indent=1, allow_nan=False)
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def export_ssp(scenario: Scenario, out: Path, resolve_fmu: Any) -> Path:
+    """Write ``out`` (an .ssp zip): SystemStructure.ssd and resources/<FMU>.fmu."""
+    paths: dict[str, Path] = {}
+    for comp in scenario.components.values():
+        path = scenario.resolve_fmu(comp.fmu) or resolve_fmu(comp.fmu)
+        path = Path(path).resolve()
+        if not path.exists():
+            raise ScenarioError(f"{scenario.where}: component '{comp.name}': no FMU file {path}")
+        paths[comp.name] = path
+    resources = _resource_names(scenario, paths)
+    ssd = build_ssd(scenario, paths, resources)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr(SSD_NAME, ssd)
+        written: set[str] = set()
+        for comp_name, res in resources.items():
+            if res not in written:
+                zf.write(paths[comp_name], f"resources/{res}")
+                written.add(res)
+    tmp.replace(out)
+    return out
+
+
+# -- import ------------------------------------------------------------------------------------
+_EXTRACTED: list[str] = []
+
+
+@atexit.register
+def _remove_extracted() -> None:
+    for folder in _EXTRACTED:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _ssv_parameters(pset: ET.Element, where: str) -> dict[str, Any]:
+    values: dict[str, Any] = {}
+    for param in pset.iterfind("ssv:Parameters/ssv:Parameter", NS):
+        name = param.get("name", "")
+        typed = param[0] if len(param) else None
+        if typed is None:
+            raise ScenarioError(f"{where}: parameter '{name}' has no value")
+        tag = typed.tag.split("}")[-1]
+        text = typed.get("value")
+        if text is None:
+            raise ScenarioError(f"{where}: parameter '{name}' has no value attribute")
+        if tag == "Real":
+            values[name] = float(text)
+        elif tag in ("Integer", "Enumeration"):
+            values[name] = int(text)
+        elif tag == "Boolean":
+            if text.strip().lower() not in ("true", "false", "1", "0"):
+                raise ScenarioError(f"{where}: parameter '{name}': bad Boolean '{text}'")
+            values[name] = text.strip().lower() in ("true", "1")
+        elif tag == "String":
+            values[name] = text
+        else:
+            raise ScenarioError(f"{where}: parameter '{name}': unsupported SSV type {tag}")
+    return values
+
+
+def _component_parameters(element: ET.Element, base: Path, where: str) -> dict[str, Any]:
+    params: dict[str, Any] = {}
+    for binding in element.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+        if binding.find("ssd:ParameterMapping", NS) is not None or binding.get("prefix"):
+            raise ScenarioError(f"{where}: ParameterMapping and prefixes are not supported")
+        source = binding.get("source")
+        if source:
+            path = (base / source).resolve()
+            if not path.is_file() or base.resolve() not in path.parents:
+                raise ScenarioError(f"{where}: parameter source '{source}' not in the package")
+            pset = ET.parse(path).getroot()
+        else:
+            pset = binding.find("ssd:ParameterValues/ssv:ParameterSet", NS)
+            if pset is None:
+                continue
+        params.update(_ssv_parameters(pset, where))
+    return params
+
+
+def _osp_step(element: ET.Element, path: str) -> float | None:
+    for annotation in element.iterfind("ssd:Annotations/ssc:Annotation", NS):
+        if annotation.get("type") == OSP_ANNOTATION:
+            found = annotation.find(path, NS)
+            if found is not None:
+                key = "baseStepSize" if found.tag.endswith("FixedStepAlgorithm") else "value"
+                return float(found.get(key, "nan"))
+    return None
+
+
+def scenario_data_from_ssd(ssd_path: Path, where: str) -> dict[str, Any]:
+    """The scenario (as the TOML-shaped dict of :func:`scenario_from_dict`) of an SSD."""
+    try:
+        root = ET.parse(ssd_path).getroot()
+    except ET.ParseError as exc:
+        raise ScenarioError(f"{where}: {SSD_NAME} is not valid XML: {exc}") from None
+    if root.tag != _q("ssd:SystemStructureDescription"):
+        raise ScenarioError(f"{where}: {SSD_NAME} is not an SSP 1.0 SystemStructureDescription")
+    system = root.find("ssd:System", NS)
+    if system is None:
+        raise ScenarioError(f"{where}: {SSD_NAME} has no System")
+    base = ssd_path.parent
+    extras: dict[str, Any] = {}
+    for annotation in root.iterfind("ssd:Annotations/ssc:Annotation", NS):
+        if annotation.get("type") == KNEECOSIM_ANNOTATION:
+            payload = annotation.find("kc:Scenario", NS)
+            if payload is not None and payload.text:
+                extras = json.loads(payload.text)
+    sim: dict[str, Any] = dict(extras.get("simulation", {}))
+    sim.setdefault("name", root.get("name") or system.get("name") or ssd_path.parent.name)
+    sim.setdefault("algorithm", "jacobi")
+    experiment = root.find("ssd:DefaultExperiment", NS)
+    if experiment is not None:
+        if experiment.get("startTime") is not None:
+            sim["start_time"] = float(experiment.get("startTime"))
+        if experiment.get("stopTime") is not None:
+            sim["stop_time"] = float(experiment.get("stopTime"))
+        step = _osp_step(experiment, "osp:Algorithm/osp:FixedStepAlgorithm")
+        if step is not None:
+            sim["step"] = step
+    components: dict[str, Any] = {}
+    elements = system.find("ssd:Elements", NS)
+    for element in list(elements) if elements is not None else []:
+        tag = element.tag.split("}")[-1]
+        name = element.get("name", "")
+        if tag != "Component":
+            raise ScenarioError(f"{where}: element '{name}': only FMU components are supported")
+        kind = element.get("type", "application/x-fmu-sharedlibrary")
+        if kind != "application/x-fmu-sharedlibrary":
+            raise ScenarioError(f"{where}: component '{name}' has type {kind}, not an FMU")
+        source = element.get("source", "")
+        fmu = (base / source).resolve()
+        if ":" in source.split("/")[0] or not fmu.is_file():
+            raise ScenarioError(
+                f"{where}: component '{name}': source '{source}' is not an FMU in the package"
+            )
+        spec: dict[str, Any] = {"fmu": str(fmu)}
+        params = _component_parameters(element, base, f"{where}: component '{name}'")
+        if params:
+            spec["parameters"] = params
+        step = _osp_step(element, "osp:StepSizeHint")
+        if step is not None:
+            spec["step"] = step
+        components[name] = spec
+    connections = []
+    for con in system.iterfind("ssd:Connections/ssd:Connection", NS):
+        if (
+            len(con.findall("ssc:LinearTransformation", NS))
+            or con.find("ssc:MapTransformation", NS) is not None
+        ):
+            raise ScenarioError(f"{where}: connection transformations are not supported")
+        connections.append(
+            f"{con.get('startElement')}.{con.get('startConnector')} -> "
+            f"{con.get('endElement')}.{con.get('endConnector')}"
+        )
+    data: dict[str, Any] = {"simulation": sim, "components": components}
+    if connections:
+        data["connections"] = connections
+    for key in ("events", "record", "metrics", "criteria", "plot", "cases"):
+        if extras.get(key):
+            data[key] = extras[key]
+    return data
+
+
+def extract_ssp(path: Path) -> Path:
+    """Unzip an .ssp into a private temporary folder (removed at exit); return the folder."""
+    if not path.exists():
+        raise ScenarioError(f"{path}: no such SSP file")
+    folder = tempfile.mkdtemp(prefix="kneecosim_ssp_")
+    _EXTRACTED.append(folder)
+    try:
+        with zipfile.ZipFile(path) as zf:
+            for info in zf.infolist():
+                target = (Path(folder) / info.filename).resolve()
+                if Path(folder).resolve() not in target.parents:
+                    raise ScenarioError(f"{path}: unsafe path '{info.filename}' in the package")
+            zf.extractall(folder)
+    except zipfile.BadZipFile:
+        raise ScenarioError(f"{path}: not an SSP package (not a zip file)") from None
+    if not (Path(folder) / SSD_NAME).exists():
+        raise ScenarioError(f"{path}: the package has no {SSD_NAME}")
+    return Path(folder)
+
+
+def load_ssp(path: str | Path) -> Scenario:
+    """A Scenario from an SSP package; its components point at the extracted FMUs."""
+    path = Path(path)
+    folder = extract_ssp(path)
+    data = scenario_data_from_ssd(folder / SSD_NAME, str(path))
+    scenario = scenario_from_dict(data, path)
+    return scenario
+
+
+# -- command line --------------------------------------------------------------------------------
+def _cmd_export(args: argparse.Namespace) -> int:
+    from kneecosim.orchestration.cli import fmu_resolver, load_any, parse_overrides
+    from kneecosim.orchestration.scenario import apply_overrides
+
+    scenario = load_any(Path(args.scenario))
+    if args.stop_time is not None:
+        if not math.isfinite(args.stop_time) or args.stop_time <= scenario.start_time:
+            raise ScenarioError(
+                f"--stop-time {args.stop_time} must be after the start time {scenario.start_time}"
+            )
+        scenario.stop_time = args.stop_time
+    if args.algorithm:
+        scenario.algorithm = args.algorithm
+    apply_overrides(scenario, parse_overrides(args.set or []))
+    out = Path(args.out) if args.out else Path(args.scenario).with_suffix(".ssp")
+    export_ssp(scenario, out, fmu_resolver(args.build_dir))
+    print(out)
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "export-ssp",
+        help="write a scenario as an SSP 1.0 package (SystemStructure.ssd + FMUs)",
+        description="Write SCENARIO as an SSP 1.0 package that libcosim and other SSP tools run; "
+        "`kneecosim run X.ssp` runs it again.",
+    )
+    p.add_argument("scenario", help="scenario file (.toml or .ssp)")
+    p.add_argument("--out", help="the .ssp to write (default: SCENARIO with .ssp)")
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="INSTANCE.VARIABLE=VALUE",
+        help="override a start value before exporting (repeatable)",
+    )
+    p.add_argument("--stop-time", type=float, default=None, help="simulated stop time, s")
+    p.add_argument(
+        "--algorithm",
+        choices=("gauss-seidel", "jacobi"),
+        default=None,
+        help="coupling to record in the package (default: the scenario's)",
+    )
+    p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")
+    p.set_defaults(func=_cmd_export)
