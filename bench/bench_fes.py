@@ -21,51 +21,9 @@ from pathlib import Path
 import numpy as np
 
 from kneecosim.orchestration.cli import fmu_resolver
-from kneecosim.orchestration.master import System
-from kneecosim.orchestration.recorder import Recorder
-from kneecosim.orchestration.scenario import load_scenario
+from kneecosim.tools.measure import MEASURE_SOLVE_TIME, mpc_solve_times, run_bare, run_master
 
 REPO = Path(__file__).resolve().parent.parent
-
-
-def run_master(path: Path, resolve) -> tuple[float, float, dict]:
-    """(total wall s, stepping-loop wall s, recorded arrays) for one run through the master."""
-    scenario = load_scenario(path)
-    system = System(scenario, resolve)
-    recorder = Recorder(None, system.recorded_names)
-    t0 = time.perf_counter()
-    result = system.run(recorder)
-    total = time.perf_counter() - t0
-    system.free()
-    assert result.status == "ok", result.message
-    return total, result.wall_time, recorder.arrays()
-
-
-def run_bare(path: Path, resolve) -> float:
-    """The same FMU calls as the master, in a minimal loop; returns the loop's wall time."""
-    scenario = load_scenario(path)
-    system = System(scenario, resolve)
-    system.initialise()
-    base = scenario.step
-    n = round((scenario.stop_time - scenario.start_time) / base)
-    plan = [(c.slave, c.inputs, c.input_sources, c.outputs, c.multiple) for c in system.order]
-    t0 = time.perf_counter()
-    for k in range(n):
-        t = k * base
-        for slave, inputs, sources, outputs, m in plan:
-            if k % m:
-                continue
-            if inputs is not None:
-                vals = inputs.values
-                for i, (src, idx) in enumerate(sources):
-                    vals[i] = src.outputs.values[idx]
-                slave._set_real(slave._component, inputs.vrs, inputs.n, vals)
-            slave._do_step(slave._component, t, m * base, 1)
-            if outputs is not None:
-                slave._get_real(slave._component, outputs.vrs, outputs.n, outputs.values)
-    wall = time.perf_counter() - t0
-    system.free()
-    return wall
 
 
 def run_plain() -> float:
@@ -86,13 +44,12 @@ def main() -> None:
 
     totals, loops, bares, plains, solves = [], [], [], [], []
     for _ in range(args.repeat):
-        total, loop, data = run_master(step, resolve)
+        total, loop, data = run_master(step, resolve, MEASURE_SOLVE_TIME)
         totals.append(total)
         loops.append(loop)
-        bares.append(run_bare(step, resolve))
+        bares.append(run_bare(step, resolve, MEASURE_SOLVE_TIME))
         plains.append(run_plain())
-        st = data["controller.solve_time"][1::10]  # one sample per 10 ms control period
-        solves.extend(float(s) for s in st if s > 0)
+        solves.extend(float(s) for s in mpc_solve_times(data))  # one per 10 ms period
 
     simulated = 10.0
     solve_ms = np.array(solves) * 1e3

@@ -327,6 +327,13 @@ class Slave:
     def real_buffer(self, vrs: list[int]) -> RealBuffer:
         return RealBuffer(vrs)
 
+    def raw_fmi2(self) -> tuple | None:
+        """(component, fmi2SetReal, fmi2GetReal, fmi2DoStep, check) for the master's hot loop,
+        or None for an FMI 3 slave; ``check(call, status)`` raises the FmiError of a bad status."""
+        if self._fmi3:
+            return None
+        return self._component, self._set_real, self._get_real, self._do_step, self._check
+
     def get_reals(self, buf: RealBuffer) -> None:
         """Fill buf.values with the current values of buf's value references."""
         if self._fmi3:

@@ -76,6 +76,64 @@ class _Component:
 FmuResolver = Callable[[str], Path]
 
 
+def _step_plan(comp: _Component, base: float) -> tuple:
+    """What one step of ``comp`` needs, bound once: (comp, name, set_inputs(), do_step(t, h),
+    get_outputs() -> sum of the outputs, input sources, input values, step). FMI 2.0 slaves get
+    direct, status-checked ctypes calls; others go through :class:`Slave`'s methods."""
+    slave, inputs, outputs = comp.slave, comp.inputs, comp.outputs
+    sources = [(src.outputs.values, idx) for src, idx in comp.input_sources]  # type: ignore[union-attr]
+    set_inputs = get_outputs = None
+    do_step = slave.do_step
+    fast = slave.raw_fmi2()
+    if fast is not None:
+        handle, set_real, get_real, raw_step, check = fast
+
+        def do_step(t: float, h: float) -> None:
+            status = raw_step(handle, t, h, 1)
+            if status > 1:
+                check("fmi2DoStep", status)
+
+        if inputs is not None:
+            in_vrs, in_n, in_values = inputs.vrs, inputs.n, inputs.values
+
+            def set_inputs() -> None:
+                status = set_real(handle, in_vrs, in_n, in_values)
+                if status > 1:
+                    check("fmi2SetReal", status)
+
+        if outputs is not None:
+            out_vrs, out_n, out_values = outputs.vrs, outputs.n, outputs.values
+
+            def get_outputs() -> float:
+                status = get_real(handle, out_vrs, out_n, out_values)
+                if status > 1:
+                    check("fmi2GetReal", status)
+                return sum(out_values)
+    else:
+        if inputs is not None:
+
+            def set_inputs() -> None:
+                slave.set_reals(inputs)
+
+        if outputs is not None:
+
+            def get_outputs() -> float:
+                slave.get_reals(outputs)
+                return sum(outputs.values)
+
+    values = inputs.values if inputs is not None else None
+    return (
+        comp,
+        comp.name,
+        set_inputs,
+        do_step,
+        get_outputs,
+        sources,
+        values,
+        comp.multiple * base,
+    )
+
+
 def _required(var: Variable) -> bool:
     """An input the FMU gives no usable default: no start value, or a NaN start value."""
     if var.start is None:
@@ -503,7 +561,12 @@ class System:
             jacobi = sc.algorithm == "jacobi"
             order = self.order
             period = math.lcm(*(c.multiple for c in self.order))
-            schedule = [[c for c in self.order if j % c.multiple == 0] for j in range(period)]
+            # per component, what its step needs, looked up once (the loop is the hot path)
+            plan = {c.name: _step_plan(c, base) for c in self.order}
+            schedule = [
+                [plan[c.name] for c in self.order if j % c.multiple == 0] for j in range(period)
+            ]
+            perf = time.perf_counter
             timeout = sc.step_timeout
             progress_every = max(1, n_steps // 200)
             while k < n_steps:
@@ -515,29 +578,31 @@ class System:
                     self._apply_event(events.pop(0), t)
                 due = schedule[k % period]
                 if jacobi:
-                    for comp in due:
-                        current = comp.name
+                    for comp, current, *_ in due:  # noqa: B007 - current names a failure
                         self._write_inputs(comp)
-                for comp in due:
-                    current = comp.name
-                    if not jacobi:
-                        self._write_inputs(comp)
-                    w0 = watch[0] = time.perf_counter()
-                    watch[1] = comp.name
-                    comp.slave.do_step(t, comp.multiple * base)
-                    dw = time.perf_counter() - w0
+                for comp, current, set_inputs, do_step, get_outputs, sources, values, h in due:
+                    if set_inputs is not None and not jacobi:
+                        for i, (source, j) in enumerate(sources):
+                            values[i] = source[j]
+                        set_inputs()
+                    w0 = watch[0] = perf()
+                    watch[1] = current
+                    do_step(t, h)
+                    dw = perf() - w0
                     watch[0] = 0.0
-                    step_wall[comp.name] += dw
+                    step_wall[current] += dw
                     if timeout is not None and dw > timeout:
                         raise RunFailure(
-                            comp.name,
+                            current,
                             t,
                             f"doStep took {dw:.3g} s (wall clock), over simulation.step_timeout "
                             f"= {timeout:.3g} s",
                             "timeout",
                         )
-                    if not jacobi:
-                        self._read_outputs(comp, t + comp.multiple * base)
+                    if get_outputs is not None and not jacobi:
+                        total = get_outputs()
+                        if total - total != 0.0:  # NaN or inf somewhere (one sum per call)
+                            self._read_outputs(comp, t + h)
                 if jacobi:  # outputs pass on when a component's own step ends (as libcosim)
                     for comp in order:
                         if (k + 1) % comp.multiple == 0:
