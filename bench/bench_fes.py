@@ -54,7 +54,8 @@ def main() -> None:
     simulated = 10.0
     solve_ms = np.array(solves) * 1e3
     rows = [
-        ("MPC solve time, median", f"{statistics.median(solve_ms):.3f} ms", "< 0.2 ms ([FES]: 20 ms)"),
+        ("MPC solve time, median", f"{statistics.median(solve_ms):.3f} ms",
+         "< 0.2 ms ([FES]: 20 ms)"),
         ("MPC solve time, p99", f"{np.percentile(solve_ms, 99):.3f} ms", ""),
         ("fes_step wall time (10 s simulated)", f"{min(totals):.3f} s", "< 2 s"),
         ("fes_step real-time factor", f"{simulated / min(totals):.1f} x", ""),

@@ -78,11 +78,13 @@ def adapter_class(name: str) -> type:
 
 
 def _source_files() -> list[Path]:
+    """What goes into an FMU: kneecosim/*.py (not its sub-packages) and all of models/, fmus/."""
     files: list[Path] = []
-    for folder in SOURCE_DIRS.values():
+    for sub, folder in SOURCE_DIRS.items():
+        found = folder.rglob("*") if sub else folder.glob("*.py")
         files += sorted(
             p
-            for p in folder.rglob("*")
+            for p in found
             if p.is_file() and p.suffix in (".py", ".c", ".h") and "__pycache__" not in p.parts
         )
     return files

@@ -24,7 +24,8 @@ from kneecosim.orchestration.scenario import (
 
 #: Modules under kneecosim.orchestration that add sub-commands with ``register(subparsers)``.
 COMMAND_MODULES: list[str] = [
-    "sweep", "ssp", "doctor", "kneecosim.tools.geometry", "kneecosim.tools.report"
+    "sweep", "ssp", "doctor", "kneecosim.tools.geometry", "kneecosim.tools.report",
+    "kneecosim.tools.identify",
 ]
 
 
@@ -100,6 +101,42 @@ def _load_ssp(path: Path):
 SCENARIO_LOADERS: dict[str, Any] = {".toml": load_scenario, ".ssp": _load_ssp}
 
 
+def load_params_file(path: Path, scenario) -> dict[str, Any]:
+    """``--params FILE``: TOML of ``"instance.variable" = value`` (or ``[instance]`` tables)
+    start-value overrides for components of ``scenario``; one-line UsageError otherwise."""
+    import tomllib
+
+    from kneecosim.orchestration.scenario import toml_error_line
+
+    if not path.is_file():
+        raise UsageError(f"--params {path}: no such file")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise UsageError(f"--params {path}: not a UTF-8 text file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise UsageError(f"--params {toml_error_line(path, exc)}") from None
+    flat: dict[str, Any] = {}
+    pending = list(data.items())
+    while pending:
+        key, value = pending.pop(0)
+        if isinstance(value, dict):
+            pending.extend((f"{key}.{k}", v) for k, v in value.items())
+        elif isinstance(value, (bool, int, float, str)):
+            flat[key] = value
+        else:
+            raise UsageError(f"--params {path}: {key}: a start value must be a number, "
+                             "boolean or string")
+    for key in flat:
+        instance = key.split(".", 1)[0]
+        if "." not in key or instance not in scenario.components:
+            raise UsageError(
+                f"--params {path}: {key}: not 'instance.variable' of a component of "
+                f"{scenario.where} (components: {', '.join(scenario.components)})"
+            )
+    return flat
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from kneecosim.orchestration.runner import run_scenario
 
@@ -114,7 +151,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
             check_times(scenario)
         except ScenarioError as exc:
             raise UsageError(f"--stop-time {args.stop_time}: {exc}") from None
-    overrides = parse_overrides(args.set or [])
+    overrides: dict[str, Any] = {}
+    for params_file in args.params or []:  # later files win, --set wins over all
+        overrides.update(load_params_file(Path(params_file), scenario))
+    overrides.update(parse_overrides(args.set or []))
     out = Path(args.out) if args.out else Path("runs") / scenario.name
     make_output_folder(out)
     summary = run_scenario(
@@ -178,6 +218,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         metavar="INSTANCE.VARIABLE=VALUE",
         help="override a start value (repeatable)",
+    )
+    p.add_argument(
+        "--params",
+        action="append",
+        metavar="FILE",
+        help='TOML file of "instance.variable" = value start values, e.g. from '
+        "'kneecosim identify' (repeatable; --set wins)",
     )
     p.add_argument("--stop-time", type=float, default=None, help="simulated stop time, s")
     p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")

@@ -1,0 +1,149 @@
+"""``kneecosim report``: one self-contained page, every figure embedded and drawn, every
+experiment section present, every criterion with its measured value and a mark.
+
+A reduced report (``--only fes_step,aan_passive``) keeps this under a minute.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import matplotlib.image
+import numpy as np
+import pytest
+
+from kneecosim.orchestration.cli import main
+from kneecosim.orchestration.scenario import load_scenario
+
+REPO = Path(__file__).resolve().parent.parent
+ONLY = ("fes_step", "aan_passive")
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory) -> tuple[Path, int, str]:
+    out = tmp_path_factory.mktemp("report")
+    code = main(["report", "--out", str(out), "--only", ",".join(ONLY), "--quiet",
+                 "--bench-repeat", "1"])
+    page = (out / "index.html").read_text(encoding="utf-8")
+    return out, code, page
+
+
+def _sections(page: str) -> dict[str, str]:
+    found = re.findall(r"<section class='experiment' id='([^']+)'>(.*?)</section>", page, re.S)
+    return dict(found)
+
+
+def test_every_run_completes(report):
+    _, code, _ = report
+    assert code == 0
+
+
+def test_page_is_self_contained(report):
+    _, _, page = report
+    sources = re.findall(r"""\b(?:src|href)\s*=\s*["']([^"']*)["']""", page)
+    external = [s for s in sources if not s.startswith(("data:image/png;base64,", "#"))]
+    assert external == []
+    assert "<link" not in page and "<script" not in page
+
+
+def test_every_figure_embedded_and_drawn(report):
+    _, _, page = report
+    images = re.findall(r"<img [^>]*src=\"data:image/png;base64,([^\"]+)\"", page)
+    declared = int(re.search(r"<meta name='kneecosim-figures' content='(\d+)'>", page).group(1))
+    assert len(images) == declared == len(ONLY)  # one figure per experiment
+    assert page.count("<img") == len(images)
+    for encoded in images:
+        png = base64.b64decode(encoded, validate=True)
+        assert png[:8] == PNG_SIGNATURE
+        assert len(png) > 20_000
+        pixels = matplotlib.image.imread(io.BytesIO(png), format="png")
+        assert pixels.shape[0] > 300 and pixels.shape[1] > 500
+        # drawn, not blank: curves in more than one colour over the white background
+        rgb = pixels[::3, ::3, :3]
+        assert np.std(rgb) > 0.05
+        assert len(np.unique(rgb.reshape(-1, 3), axis=0)) > 50
+
+
+def test_every_experiment_has_its_section(report):
+    _, _, page = report
+    sections = _sections(page)
+    assert set(sections) == set(ONLY)
+    for key, body in sections.items():
+        assert "The paper beside ours" in body, key
+        assert "Criteria" in body, key
+        assert body.count("<img") == 1, key
+
+
+def _criteria(page: str) -> dict[str, tuple[str, str]]:
+    rows = re.findall(
+        r'<tr class="criterion" data-key="([^"]+)">.*?<td class="value">(.*?)</td>'
+        r'<td class="mark [A-Z]+">(.*?)</td></tr>', page, re.S)
+    return {html.unescape(k): (html.unescape(v), m) for k, v, m in rows}
+
+
+def test_every_criterion_has_a_value_and_a_mark(report):
+    out, code, page = report
+    criteria = _criteria(page)
+    assert page.count('<tr class="criterion"') == len(criteria)
+    for key, (value, mark) in criteria.items():
+        assert value.strip(), key
+        assert mark in ("PASS", "FAIL"), key
+        if value.startswith("not measured"):  # only a failed run leaves a criterion unmeasured
+            assert code != 0 and mark == "FAIL", key
+    # every [[criteria]] of the scenarios run, under the run's name
+    for run, scenario in (("fes_step_mpc", "fes_step"), ("aan_passive", "aan_passive")):
+        for crit in load_scenario(REPO / "scenarios" / f"{scenario}.toml").criteria:
+            assert f"{run}.{crit['metric']}" in criteria
+    # the cross-run comparisons and the benchmark targets of issue 2
+    for key in ("fes_step.pp_converges", "fes_step.mpc_faster", "fes_step.pp_saturates",
+                "fes_step.solve_median", "fes_step.wall_time"):
+        assert key in criteria
+    # the report is a view: its values are the runs' own summary.json values
+    summary = json.loads((out / "runs" / "fes_step_mpc" / "summary.json").read_text())
+    shown = float(criteria["fes_step_mpc.settling_time"][0])
+    assert shown == pytest.approx(summary["metrics"]["settling_time"], rel=1e-3)
+    pp = json.loads((out / "runs" / "fes_step_pp" / "summary.json").read_text())
+    faster = summary["metrics"]["settling_time"] < pp["metrics"]["settling_time"]
+    assert criteria["fes_step.mpc_faster"][1] == ("PASS" if faster else "FAIL")
+
+
+def test_acceptance_lists_parameters_and_versions(report):
+    _, _, page = report
+    text = html.unescape(page)
+    acceptance = text.split("id='acceptance'")[1].split("id='parameters'")[0]
+    for phrase in ("under 0.2 ms", "under 2 s of wall time", "1.3 x", "3 x faster than real time",
+                   "RMS tracking error under 1.0 deg", "correlation above 0.9", "eq. (11)"):
+        assert phrase in acceptance, phrase
+    assert "not run in this report" in acceptance  # aan_assist etc. were left out by --only
+    import numpy
+
+    for name in ("Knee presets", "MPC ([FES] eqs. 19-20)", "AAN gains", "Hill muscles",
+                 numpy.__version__, "daqp", "pythonfmu"):
+        assert name in text, name
+
+
+def test_unknown_experiment_is_bad_input(tmp_path, capsys):
+    assert main(["report", "--out", str(tmp_path), "--only", "fes_nonsense"]) == 2
+    assert "fes_nonsense" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="Debian's chromium not installed")
+def test_chromium_renders_every_image(report, tmp_path):
+    _, _, page = report
+    probe = tmp_path / "probe.html"
+    script = ("<script>window.onload=()=>{document.body.setAttribute('data-rendered',"
+              "[...document.images].filter(i=>i.complete&&i.naturalWidth>300).length)}</script>")
+    probe.write_text(page.replace("</body>", script + "</body>"), encoding="utf-8")
+    dom = subprocess.run(
+        ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--dump-dom",
+         probe.as_uri()], capture_output=True, text=True, timeout=120).stdout
+    rendered = re.search(r'data-rendered="(\d+)"', dom)
+    assert rendered is not None and int(rendered.group(1)) == len(ONLY)
