@@ -19,6 +19,39 @@ N_CHANNELS = 4
 # times its rms, for a maximal contraction (EMG_MVC_RMS_MV) and for sensor noise at rest.
 _GAUSS_MEAN_ABS = math.sqrt(2.0 / math.pi)
 MUSCLE_SETS = {"identified": AAN_IDENTIFIED, "literature": AAN_LITERATURE}
+#: Per-muscle Hill parameters an identification file may set ([AAN] Step II, eq. 22).
+MUSCLE_PARAMETERS = {
+    "l_o_m": ("m", "optimal fibre length"),
+    "l_s_t": ("m", "tendon slack length"),
+    "F_max": ("N", "maximal isometric force"),
+    "S_c": ("1", "geometry scale factor"),
+}
+
+
+def muscle_parameter_vars() -> tuple[Var, ...]:
+    """l_o_m_RF ... S_c_BS: 0 (the default) takes the value of ``muscle_set``."""
+    return tuple(
+        Var(f"{name}_{m}", "parameter", 0.0, unit, f"{m} {what} (0: from muscle_set)", 0.0, 1e5)
+        for name, (unit, what) in MUSCLE_PARAMETERS.items()
+        for m in MUSCLE_NAMES
+    )
+
+
+def muscle_params_from_vars(adapter, base):
+    """``base`` with every non-zero per-muscle override of the adapter applied."""
+    from dataclasses import replace
+
+    changes = {}
+    for name in MUSCLE_PARAMETERS:
+        values = list(getattr(base, name))
+        for j, m in enumerate(MUSCLE_NAMES):
+            override = getattr(adapter, f"{name}_{m}")
+            if override:
+                values[j] = float(override)
+        changes[name] = tuple(values)
+    return replace(base, **changes)
+
+
 GEOMETRIES = {"seated": SEATED, "hip_straight": HIP_STRAIGHT}
 
 
@@ -62,6 +95,7 @@ class EmgTorqueEstimator(BlockAdapter):
             "seated",
             description="Knee muscle geometry: 'seated' (hip 90 deg) or 'hip_straight'",
         ),
+        *muscle_parameter_vars(),
         Var(
             "channel_map",
             "parameter",
@@ -123,7 +157,7 @@ class EmgTorqueEstimator(BlockAdapter):
         channel_map = parse_channel_map(self.channel_map)
         used = max(channel_map) + 1
         self._est = estimation.EmgTorqueEstimator(
-            _choice(MUSCLE_SETS, self.muscle_set, "muscle_set"),
+            muscle_params_from_vars(self, _choice(MUSCLE_SETS, self.muscle_set, "muscle_set")),
             _choice(GEOMETRIES, self.geometry, "geometry"),
             channel_map,
             mvc=[getattr(self, f"mvc_{k}") for k in range(1, used + 1)],

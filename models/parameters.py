@@ -51,6 +51,10 @@ KNEE_PRESETS: dict[str, KneeParams] = {
 }
 # [FES] Table 4: standard deviations are 2-13 % of the means; the spread for robustness sweeps.
 FES_PARAMETER_SPREAD = 0.10  # relative std (chosen within Table 4's 2-13 %)
+# [FES] Table 4, healthy subject: relative sd of the identified mu (B) and lambda (K). Table 3
+# gives none for I, m, l_c: J and tau_g use FES_PARAMETER_SPREAD (sweeps/fes_patients.toml,
+# checked against these by tests/test_sweep.py).
+FES_HEALTHY_RELATIVE_SD = {"B": 0.064845, "K": 0.02266}
 
 
 # --------------------------------------------------------------------------------------
@@ -285,3 +289,58 @@ DEMAR_STRONG_RIPPLE = replace(
     DemarParams(), U_c=22.0, U_r=6.0, Fm_full=800.0 * 10.0 / (0.25 * 22.0),
     Km_full=1e4 * 10.0 / (0.25 * 22.0),
 )
+
+
+# --------------------------------------------------------------------------------------
+# Identification, MODELS.md section 6 (identification engineer; models/identification.py)
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class IdentificationSettings:
+    """Filters, windows and bounds of the [FES] pendulum test and [AAN] steps I-II."""
+
+    filter_order: int = 4  # zero-lag Butterworth, 4th-order design run forward-backward ([AAN])
+    # [AAN] III.B: 3 Hz. [FES] 2.6.1 chooses it per subject; with parallel filtering (every term
+    # of the equation through the same filter) 3 Hz passes the ~1 Hz swing unbiased (chosen).
+    pendulum_cutoff: float = 3.0  # Hz
+    orthosis_cutoff: float = 3.0  # Hz, also the torque/angle filter of step II ([AAN] III.B)
+    release_tolerance: float = math.radians(0.5)  # rad, motion that marks the release (chosen)
+    # Samples within filter_edge / cut-off of a record's ends or of the release are not fitted,
+    # and the Newey-West lag window spans as long (chosen: the 4th-order forward-backward
+    # filter's impulse response has decayed below 1 % after ~3 / cut-off; 1 / cut-off leaves
+    # a 1-10 % bias on K in the pendulum test).
+    filter_edge: float = 3.0
+    # Static holds of eq. (20) (chosen): still below 0.5 deg/s for >= 1 s, 0.25 s trimmed
+    # off each end (the 3 Hz filter's transients).
+    hold_still_speed: float = math.radians(0.5)  # rad/s
+    hold_min_duration: float = 1.0  # s
+    hold_trim: float = 0.25  # s
+    # Step II (chosen): decimate to 50 Hz (the torque is 3 Hz band-limited: still 8x its
+    # Nyquist rate), 2 alternating rounds extensors/flexors, bounds as factors of the start
+    # (literature) values: wider than [AAN] Table II's identified/literature ratios
+    # (0.87-1.33; F_max of RF 1.68, which the F_max bound does not reach).
+    muscle_fit_rate: float = 50.0  # Hz
+    muscle_sweeps: int = 2
+    muscle_max_nfev: int = 100  # per group and round (each costs 5 model evaluations)
+    muscle_bounds: tuple[tuple[str, tuple[float, float]], ...] = (
+        ("l_s_t", (0.7, 1.4)),
+        ("l_o_m", (0.7, 1.4)),
+        ("F_max", (0.5, 2.0)),
+        ("S_c", (0.8, 1.4)),
+    )
+
+
+DEFAULT_IDENTIFICATION = IdentificationSettings()
+
+# UCI lower-limb EMG data set, subject 5 (MODELS.md 4b). Its files give no body mass, height or
+# sex: chosen typical adult male values for the De Leva shank-foot parameters.
+UCI_SUBJECT_MASS = 75.0  # kg (chosen)
+UCI_SUBJECT_HEIGHT = 1.75  # m (chosen)
+UCI_SUBJECT_SEX = "male"  # (chosen)
+# Seated trial: the knee rests near 64 deg with quiet EMG, so the foot is supported there (a
+# hanging shank would need ~5 N m of quadriceps torque). Samples within this margin of the rest
+# angle are "supported": inverse dynamics does not give the muscle torque there (chosen).
+UCI_SUPPORT_MARGIN = math.radians(5.0)  # rad
+# No MVC trial in the data set: each channel's MVC level is the recording's own envelope
+# maximum and its rest level the envelope minimum (chosen). F_max then absorbs the unknown
+# fraction of MVC that maximum represents, so its lower bound is relaxed to 1 % (chosen).
+UCI_F_MAX_BOUNDS = (0.01, 2.0)

@@ -17,6 +17,7 @@ from typing import Any, NoReturn
 from kneecosim import __version__
 from kneecosim.orchestration.scenario import (
     ScenarioError,
+    apply_overrides,
     check_times,
     load_scenario,
     parse_override,
@@ -151,10 +152,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
             check_times(scenario)
         except ScenarioError as exc:
             raise UsageError(f"--stop-time {args.stop_time}: {exc}") from None
-    overrides: dict[str, Any] = {}
-    for params_file in args.params or []:  # later files win, --set wins over all
-        overrides.update(load_params_file(Path(params_file), scenario))
-    overrides.update(parse_overrides(args.set or []))
+    for params_file in args.params or []:  # like the scenario file's own values: later
+        # files, then a case's set, then --set win
+        apply_overrides(scenario, load_params_file(Path(params_file), scenario),
+                        where=f"--params {params_file}")
+    overrides = parse_overrides(args.set or [])
     out = Path(args.out) if args.out else Path("runs") / scenario.name
     make_output_folder(out)
     summary = run_scenario(

@@ -65,3 +65,29 @@ def test_resistance_lowers_lambda_and_the_trajectory_is_regained(resist):
         assert m[f"recovery_time_{i}"] <= 2.0
         assert abs(m[f"lambda_after_{i}"] - DEFAULT_AAN_GAINS.lambda0) < 4.0
     assert np.max(np.abs(data["orthosis.tau_e"])) <= AAN_TAU_MAX
+
+
+def test_estimator_fmu_takes_identified_muscle_parameters(resolve):
+    """Per-muscle overrides (as `kneecosim identify muscles` writes them) reach the model:
+    the torque is linear in F_max (eq. 4), so doubling every F_max doubles tau_h."""
+    from kneecosim.models.geometry import MUSCLE_NAMES
+    from kneecosim.models.parameters import AAN_IDENTIFIED
+    from kneecosim.orchestration.scenario import scenario_from_dict
+
+    inputs = {f"emg_{k}": 0.3 for k in range(1, 5)} | {"phi": 1.0, "dphi": 0.2}
+    doubled = {f"F_max_{m}": 2 * f for m, f in zip(MUSCLE_NAMES, AAN_IDENTIFIED.F_max)}
+
+    def tau_h(parameters):
+        scenario = scenario_from_dict({
+            "simulation": {"stop_time": 0.5, "step": 0.001},
+            "components": {"estimator": {"fmu": "EmgTorqueEstimator",
+                                         "parameters": parameters}},
+            "record": ["estimator.tau_h"],
+        })
+        summary, data = run_single(scenario, None, resolve)
+        assert summary["status"] == "ok", summary["message"]
+        return data["estimator.tau_h"]
+
+    base, scaled = tau_h(inputs), tau_h(inputs | doubled)
+    assert abs(base[-1]) > 0.1  # passive damping and the EMG transient make a torque
+    np.testing.assert_allclose(scaled, 2 * base, rtol=1e-12, atol=1e-12)
