@@ -77,59 +77,43 @@ FmuResolver = Callable[[str], Path]
 
 
 def _step_plan(comp: _Component, base: float) -> tuple:
-    """What one step of ``comp`` needs, bound once: (comp, name, set_inputs(), do_step(t, h),
-    get_outputs() -> sum of the outputs, input sources, input values, step). FMI 2.0 slaves get
-    direct, status-checked ctypes calls; others go through :class:`Slave`'s methods."""
+    """What one step of ``comp`` needs, bound once: (comp, name, handle, set_real, do_step,
+    get_real, check, input sources, input call args, output call args, step), the calls taking
+    FMI 2.0's C signature and returning its status. FMI 2.0 slaves get the ctypes functions
+    themselves; other slaves get small functions of that shape around :class:`Slave`."""
     slave, inputs, outputs = comp.slave, comp.inputs, comp.outputs
     sources = [(src.outputs.values, idx) for src, idx in comp.input_sources]  # type: ignore[union-attr]
-    set_inputs = get_outputs = None
-    do_step = slave.do_step
     fast = slave.raw_fmi2()
     if fast is not None:
-        handle, set_real, get_real, raw_step, check = fast
-
-        def do_step(t: float, h: float) -> None:
-            status = raw_step(handle, t, h, 1)
-            if status > 1:
-                check("fmi2DoStep", status)
-
-        if inputs is not None:
-            in_vrs, in_n, in_values = inputs.vrs, inputs.n, inputs.values
-
-            def set_inputs() -> None:
-                status = set_real(handle, in_vrs, in_n, in_values)
-                if status > 1:
-                    check("fmi2SetReal", status)
-
-        if outputs is not None:
-            out_vrs, out_n, out_values = outputs.vrs, outputs.n, outputs.values
-
-            def get_outputs() -> float:
-                status = get_real(handle, out_vrs, out_n, out_values)
-                if status > 1:
-                    check("fmi2GetReal", status)
-                return sum(out_values)
+        handle, set_real, get_real, do_step, check = fast
     else:
-        if inputs is not None:
+        handle, check = None, slave._check
 
-            def set_inputs() -> None:
-                slave.set_reals(inputs)
+        def set_real(_handle, _vrs, _n, _values) -> int:
+            slave.set_reals(inputs)  # type: ignore[arg-type]
+            return 0
 
-        if outputs is not None:
+        def get_real(_handle, _vrs, _n, _values) -> int:
+            slave.get_reals(outputs)  # type: ignore[arg-type]
+            return 0
 
-            def get_outputs() -> float:
-                slave.get_reals(outputs)
-                return sum(outputs.values)
+        def do_step(_handle, t: float, h: float, _flag: int) -> int:
+            slave.do_step(t, h)
+            return 0
 
-    values = inputs.values if inputs is not None else None
+    ins = None if inputs is None else (inputs.vrs, inputs.n, inputs.values)
+    outs = None if outputs is None else (outputs.vrs, outputs.n, outputs.values)
     return (
         comp,
         comp.name,
-        set_inputs,
+        handle,
+        set_real,
         do_step,
-        get_outputs,
+        get_real,
+        check,
         sources,
-        values,
+        ins,
+        outs,
         comp.multiple * base,
     )
 
@@ -580,14 +564,31 @@ class System:
                 if jacobi:
                     for comp, current, *_ in due:  # noqa: B007 - current names a failure
                         self._write_inputs(comp)
-                for comp, current, set_inputs, do_step, get_outputs, sources, values, h in due:
-                    if set_inputs is not None and not jacobi:
+                for (
+                    comp,
+                    current,
+                    handle,
+                    set_real,
+                    do_step,
+                    get_real,
+                    check,
+                    sources,
+                    ins,
+                    outs,
+                    h,
+                ) in due:
+                    if ins is not None and not jacobi:
+                        values = ins[2]
                         for i, (source, j) in enumerate(sources):
                             values[i] = source[j]
-                        set_inputs()
+                        status = set_real(handle, *ins)
+                        if status > 1:
+                            check("fmi2SetReal", status)
                     w0 = watch[0] = perf()
                     watch[1] = current
-                    do_step(t, h)
+                    status = do_step(handle, t, h, 1)
+                    if status > 1:
+                        check("fmi2DoStep", status)
                     dw = perf() - w0
                     watch[0] = 0.0
                     step_wall[current] += dw
@@ -599,8 +600,11 @@ class System:
                             f"= {timeout:.3g} s",
                             "timeout",
                         )
-                    if get_outputs is not None and not jacobi:
-                        total = get_outputs()
+                    if outs is not None and not jacobi:
+                        status = get_real(handle, *outs)
+                        if status > 1:
+                            check("fmi2GetReal", status)
+                        total = sum(outs[2])
                         if total - total != 0.0:  # NaN or inf somewhere (one sum per call)
                             self._read_outputs(comp, t + h)
                 if jacobi:  # outputs pass on when a component's own step ends (as libcosim)

@@ -32,23 +32,32 @@ def _scenario(path: Path, overrides: dict[str, Any] | None):
 
 
 def run_master(
-    path: Path, resolve: FmuResolver, overrides: dict[str, Any] | None = None
+    path: Path,
+    resolve: FmuResolver,
+    overrides: dict[str, Any] | None = None,
+    clock: Any = time.perf_counter,
 ) -> tuple[float, float, dict[str, np.ndarray]]:
-    """(total wall s, stepping-loop wall s, recorded arrays) for one run through the master."""
+    """(total s by ``clock``, stepping-loop wall s, recorded arrays) for one run through the
+    master (initialisation included in the total)."""
     scenario = _scenario(path, overrides)
     system = System(scenario, resolve)
     recorder = Recorder(None, system.recorded_names)
-    t0 = time.perf_counter()
+    t0 = clock()
     result = system.run(recorder)
-    total = time.perf_counter() - t0
+    total = clock() - t0
     system.free()
     if result.status != "ok":
         raise RuntimeError(f"{path}: {result.message}")
     return total, result.wall_time, recorder.arrays()
 
 
-def run_bare(path: Path, resolve: FmuResolver, overrides: dict[str, Any] | None = None) -> float:
-    """The same FMU calls as the master, in a minimal loop; returns the loop's wall time."""
+def run_bare(
+    path: Path,
+    resolve: FmuResolver,
+    overrides: dict[str, Any] | None = None,
+    clock: Any = time.perf_counter,
+) -> float:
+    """The same FMU calls as the master, in a minimal loop; returns the loop's time by ``clock``."""
     scenario = _scenario(path, overrides)
     system = System(scenario, resolve)
     system.initialise()
@@ -64,7 +73,7 @@ def run_bare(path: Path, resolve: FmuResolver, overrides: dict[str, Any] | None 
             None if inputs is None else (inputs.vrs, inputs.n, inputs.values),
             None if outputs is None else (outputs.vrs, outputs.n, outputs.values),
         ))
-    t0 = time.perf_counter()
+    t0 = clock()
     for k in range(n):
         t = k * base
         for m, h, handle, set_real, get_real, do_step, sources, inputs, outputs in plan:
@@ -78,7 +87,7 @@ def run_bare(path: Path, resolve: FmuResolver, overrides: dict[str, Any] | None 
             do_step(handle, t, h, 1)
             if outputs is not None:
                 get_real(handle, *outputs)
-    wall = time.perf_counter() - t0
+    wall = clock() - t0
     system.free()
     return wall
 
@@ -93,9 +102,11 @@ def master_overhead(
     loops, bares = [], []
     data: dict[str, np.ndarray] = {}
     for _ in range(max(1, repeat)):
-        _, loop, data = run_master(path, resolve, overrides)
+        # CPU time of this process: both loops are single-threaded and CPU-bound, and CPU time
+        # does not count the moments other processes on the machine hold the core
+        loop, _, data = run_master(path, resolve, overrides, clock=time.process_time)
         loops.append(loop)
-        bares.append(run_bare(path, resolve, overrides))
+        bares.append(run_bare(path, resolve, overrides, clock=time.process_time))
     loop, bare = min(loops), min(bares)
     return {"loop": loop, "bare": bare, "ratio": loop / bare, "repeat": len(loops), "data": data}
 
