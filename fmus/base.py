@@ -132,12 +132,20 @@ class BlockAdapter(Fmi2Slave):
         """Advance the block from t to t+h with the inputs held."""
         raise NotImplementedError
 
+    #: Attribute holding the block's model object (with get_state/set_state), if any.
+    STATE_OWNER: ClassVar[str | None] = None
+
     def internal_state(self) -> dict[str, Any]:
-        """JSON-able state beyond the FMU variables (integrators, filters, warm starts)."""
-        return {}
+        """State beyond the FMU variables (integrators, filters, warm starts): by default the
+        ``get_state()`` of the model object named by ``STATE_OWNER``."""
+        owner = getattr(self, self.STATE_OWNER, None) if self.STATE_OWNER else None
+        return owner.get_state() if owner is not None else {}
 
     def restore_internal_state(self, state: dict[str, Any]) -> None:
         """Inverse of :meth:`internal_state`."""
+        owner = getattr(self, self.STATE_OWNER, None) if self.STATE_OWNER else None
+        if owner is not None and state:
+            owner.set_state(state)
 
     # -- pythonfmu callbacks, guarded: no exception ever reaches pythonfmu's C++ wrapper -------
     # pythonfmu 0.7 turns an exception raised by any callback into fmi2Fatal and releases the

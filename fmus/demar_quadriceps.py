@@ -26,6 +26,7 @@ class DemarQuadriceps(BlockAdapter):
         "(model='full': chemical control from each pulse) or eq. (8) (model='simplified'). "
         "Input: pulse width at fixed current and frequency; output: force and extension torque."
     )
+    STATE_OWNER = "_muscle"
     VARIABLES = (
         Var(
             "model", "parameter", "full", description="'full' ([FES] eq. 4) or 'simplified' (eq. 8)"
@@ -100,10 +101,3 @@ class DemarQuadriceps(BlockAdapter):
     def advance(self, t: float, h: float) -> None:
         self._muscle.step(t, h, self.pulse_width, self.phi, self.dphi)
         self._publish()
-
-    def internal_state(self) -> dict:
-        return self._muscle.get_state()
-
-    def restore_internal_state(self, state: dict) -> None:
-        if state:
-            self._muscle.set_state(state)

@@ -82,6 +82,7 @@ class EmgTorqueEstimator(BlockAdapter):
         "(eq. 5) and eight stiff-tendon Hill muscles on OpenSim gait2392 knee geometry "
         "(eqs. 4, 6-9). Channel-to-muscle map configurable."
     )
+    STATE_OWNER = "_est"
     VARIABLES = (
         Var(
             "muscle_set",
@@ -170,10 +171,3 @@ class EmgTorqueEstimator(BlockAdapter):
         self.tau_h, self.tau_hd, activations = self._est.update(h, emg, self.phi, self.dphi)
         for name, a in zip(self._act_names, activations):
             setattr(self, name, float(a))
-
-    def internal_state(self) -> dict:
-        return self._est.get_state()
-
-    def restore_internal_state(self, state: dict) -> None:
-        if state:
-            self._est.set_state(state)

@@ -26,6 +26,10 @@ _K, _D, _G, _S, _M = FES_HEALTHY, DEFAULT_DEMAR, DEFAULT_GEOMETRY, DEFAULT_STIMU
 _P = DEFAULT_POLE_PLACEMENT.poles
 
 
+#: The command is computed in the step from these inputs (direct feedthrough).
+_COMMAND_INPUTS = ("phi_ref", "dphi_ref", "ddphi_ref", "dddphi_ref", "phi", "dphi", "Kc", "Fc")
+
+
 class FesController(BlockAdapter):
     MODEL_DESCRIPTION = (
         "[FES] stimulation controller: exact input-output feedback linearisation of the "
@@ -35,6 +39,7 @@ class FesController(BlockAdapter):
         "input gives zero stimulation and fault = true. Parameters J..b_l are the controller's "
         "MODEL of the subject (may differ from the plant)."
     )
+    STATE_OWNER = "_law"
     VARIABLES = (
         Var("mode", "parameter", "mpc", description="Outer loop: 'mpc' or 'pole_placement'"),
         Var(
@@ -104,16 +109,7 @@ class FesController(BlockAdapter):
             "Recruitment command",
             0.0,
             1.0,
-            depends_on=(
-                "phi_ref",
-                "dphi_ref",
-                "ddphi_ref",
-                "dddphi_ref",
-                "phi",
-                "dphi",
-                "Kc",
-                "Fc",
-            ),
+            depends_on=_COMMAND_INPUTS,
         ),
         Var(
             "pulse_width",
@@ -123,16 +119,7 @@ class FesController(BlockAdapter):
             "Pulse width from the inverse recruitment curve",
             0.0,
             1e-3,
-            depends_on=(
-                "phi_ref",
-                "dphi_ref",
-                "ddphi_ref",
-                "dddphi_ref",
-                "phi",
-                "dphi",
-                "Kc",
-                "Fc",
-            ),
+            depends_on=_COMMAND_INPUTS,
         ),
         Var("v", "output", 0.0, "rad/s3", "Linearised input v = y'''"),
         Var("solve_time", "output", 0.0, "s",
@@ -174,10 +161,3 @@ class FesController(BlockAdapter):
         self.alpha, self.pulse_width, self.v = cmd.alpha, cmd.pulse_width, cmd.v
         self.solve_time = cmd.solve_time if self.measure_solve_time else 0.0
         self.fault = cmd.fault
-
-    def internal_state(self) -> dict:
-        return self._law.get_state()
-
-    def restore_internal_state(self, state: dict) -> None:
-        if state:
-            self._law.set_state(state)

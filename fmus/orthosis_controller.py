@@ -18,6 +18,7 @@ class OrthosisController(BlockAdapter):
         "invalid input gives zero torque and fault = true. J..phi_r are the controller's model "
         "of subject + orthosis ([AAN] Table I)."
     )
+    STATE_OWNER = "_law"
     VARIABLES = (
         Var("J", "parameter", _K.J, "kg.m2", "Model: inertia of shank + orthosis", 1e-4, 100),
         Var("tau_g", "parameter", _K.tau_g, "N.m", "Model: gravity torque", 0, 1e3),
@@ -102,10 +103,3 @@ class OrthosisController(BlockAdapter):
             self.tau_hd,
         )
         self.error = self.phi - self.phi_ref
-
-    def internal_state(self) -> dict:
-        return self._law.get_state()
-
-    def restore_internal_state(self, state: dict) -> None:
-        if state:
-            self._law.set_state(state)

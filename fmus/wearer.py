@@ -48,6 +48,7 @@ class Wearer(BlockAdapter):
         "torque on the knee and synthetic raw EMG (20-450 Hz noise modulated by excitation, "
         "plus sensor noise) for four electrodes. Its muscles may differ from the estimator's."
     )
+    STATE_OWNER = "_person"
     VARIABLES = (
         Var(
             "schedule",
@@ -118,17 +119,3 @@ class Wearer(BlockAdapter):
         self.tau_intended = self._person.intended_last
         for name, value in zip(self._emg_names, emg):
             setattr(self, name, float(value))
-
-    def internal_state(self) -> dict:
-        state = self._person.get_state()
-        return {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in state.items()}
-
-    def restore_internal_state(self, state: dict) -> None:
-        if state:
-            import numpy as np
-
-            restored = {
-                k: (np.asarray(v) if k in ("zi", "carrier", "white") else v)
-                for k, v in state.items()
-            }
-            self._person.set_state(restored)

@@ -84,6 +84,18 @@ def calibrate_levels(
     return levels[0], levels[1]
 
 
+def _biquads(v: float, sections: list, states: list, ch: int) -> float:
+    """One sample through cascaded second-order sections (transposed direct form II, the
+    recursion of scipy's sosfilt), updating channel ``ch``'s state in place."""
+    for (b0, b1, b2, a1, a2), zs in zip(sections, states, strict=True):
+        z = zs[ch]
+        y = b0 * v + z[0]
+        z[0] = b1 * v - a1 * y + z[1]
+        z[1] = b2 * v - a2 * y
+        v = y
+    return v
+
+
 class EmgPipeline:
     """Causal streaming EMG -> c(t) for ``n_channels`` channels (MODELS.md 4, [AAN] III)."""
 
@@ -147,20 +159,8 @@ class EmgPipeline:
             if not math.isfinite(v):
                 self.invalid_samples += 1
                 v = 0.0
-            for (b0, b1, b2, a1, a2), zs in zip(self._hp, self._z_hp, strict=True):
-                z = zs[ch]
-                y = b0 * v + z[0]
-                z[0] = b1 * v - a1 * y + z[1]
-                z[1] = b2 * v - a2 * y
-                v = y
-            v = abs(v)
-            for (b0, b1, b2, a1, a2), zs in zip(self._lp, self._z_lp, strict=True):
-                z = zs[ch]
-                y = b0 * v + z[0]
-                z[0] = b1 * v - a1 * y + z[1]
-                z[1] = b2 * v - a2 * y
-                v = y
-            out.append(v)
+            v = abs(_biquads(v, self._hp, self._z_hp, ch))  # high-pass, full-wave rectification
+            out.append(_biquads(v, self._lp, self._z_lp, ch))  # low-pass: the envelope
         return out
 
     def process_sample(self, x: Sequence[float]) -> list[float]:

@@ -138,20 +138,26 @@ def load_params_file(path: Path, scenario) -> dict[str, Any]:
     return flat
 
 
+def apply_stop_time(scenario: Any, stop_time: float | None) -> None:
+    """``--stop-time``: a new, checked stop time (None: keep the scenario's)."""
+    if stop_time is None:
+        return
+    if not math.isfinite(stop_time) or stop_time <= scenario.start_time:
+        raise UsageError(
+            f"--stop-time {stop_time} must be after the start time {scenario.start_time}"
+        )
+    scenario.stop_time = stop_time
+    try:
+        check_times(scenario)
+    except ScenarioError as exc:
+        raise UsageError(f"--stop-time {stop_time}: {exc}") from None
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from kneecosim.orchestration.runner import run_scenario
 
     scenario = load_any(Path(args.scenario))
-    if args.stop_time is not None:
-        if not math.isfinite(args.stop_time) or args.stop_time <= scenario.start_time:
-            raise UsageError(
-                f"--stop-time {args.stop_time} must be after the start time {scenario.start_time}"
-            )
-        scenario.stop_time = args.stop_time
-        try:
-            check_times(scenario)
-        except ScenarioError as exc:
-            raise UsageError(f"--stop-time {args.stop_time}: {exc}") from None
+    apply_stop_time(scenario, args.stop_time)
     for params_file in args.params or []:  # like the scenario file's own values: later
         # files, then a case's set, then --set win
         apply_overrides(scenario, load_params_file(Path(params_file), scenario),

@@ -22,7 +22,6 @@ import argparse
 import atexit
 import hashlib
 import json
-import math
 import shutil
 import tempfile
 import zipfile
@@ -430,16 +429,11 @@ def load_ssp(path: str | Path) -> Scenario:
 
 # -- command line --------------------------------------------------------------------------------
 def _cmd_export(args: argparse.Namespace) -> int:
-    from kneecosim.orchestration.cli import fmu_resolver, load_any, parse_overrides
+    from kneecosim.orchestration.cli import apply_stop_time, fmu_resolver, load_any, parse_overrides
     from kneecosim.orchestration.scenario import apply_overrides
 
     scenario = load_any(Path(args.scenario))
-    if args.stop_time is not None:
-        if not math.isfinite(args.stop_time) or args.stop_time <= scenario.start_time:
-            raise ScenarioError(
-                f"--stop-time {args.stop_time} must be after the start time {scenario.start_time}"
-            )
-        scenario.stop_time = args.stop_time
+    apply_stop_time(scenario, args.stop_time)
     if args.algorithm:
         scenario.algorithm = args.algorithm
     apply_overrides(scenario, parse_overrides(args.set or []))

@@ -778,6 +778,11 @@ def run_sweep(
     spec = load_sweep(sweep_file)
     base = load_scenario(spec.base)
     base.path = spec.base
+    if base.cases:
+        raise ScenarioError(
+            f"{spec.path}: the base {spec.base.name} has [[cases]]; a sweep makes its own cases "
+            "(vary the cases' settings with a values parameter instead)"
+        )
     if spec.stop_time is not None:
         if spec.stop_time <= base.start_time:
             raise ScenarioError(f"{spec.path}: stop_time must be after the base start time")

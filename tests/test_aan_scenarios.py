@@ -1,44 +1,30 @@
-"""The [AAN] experiments through the co-simulation (real FMUs, real master): issue 8's acceptance."""
+"""The [AAN] experiments through the co-simulation (real FMUs, real master): issue 8 acceptance."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from scenario_runs import failed_criteria, run_named
 
 from kneecosim.models.aan import aan_lambda
 from kneecosim.models.parameters import AAN_TAU_MAX, DEFAULT_AAN_GAINS
 from kneecosim.orchestration.runner import run_single
-from kneecosim.orchestration.scenario import load_scenario
-
-SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
-
-
-def _run(name: str, resolve):
-    summary, data = run_single(load_scenario(SCENARIOS / f"{name}.toml"), None, resolve)
-    assert summary["status"] == "ok", summary["message"]
-    return summary, data
-
-
-def _failed(summary) -> list[str]:
-    return [f"{c['label']}: {c['value']}" for c in summary["criteria"] if not c["passed"]]
 
 
 @pytest.fixture(scope="module")
 def resist(resolve):
-    return _run("aan_resist", resolve)
+    return run_named("aan_resist", resolve)
 
 
 def test_passive_wearer_tracks_within_one_degree_rms(resolve):
-    summary, data = _run("aan_passive", resolve)
-    assert not _failed(summary), _failed(summary)
+    summary, data = run_named("aan_passive", resolve)
+    assert not failed_criteria(summary), failed_criteria(summary)
     assert summary["metrics"]["rms_error_deg"] < 1.0
 
 
 def test_assistance_falls_when_the_wearer_works_and_the_estimate_follows(resolve):
-    summary, data = _run("aan_assist", resolve)
-    assert not _failed(summary), _failed(summary)
+    summary, data = run_named("aan_assist", resolve)
+    assert not failed_criteria(summary), failed_criteria(summary)
     m = summary["metrics"]
     assert m["peak_tau_e_strong"] < 0.4 * min(m["peak_tau_e_passive_1"], m["peak_tau_e_passive_2"])
     assert m["peak_tau_e_weak"] > m["peak_tau_e_strong"]
@@ -58,7 +44,7 @@ def test_lambda_follows_eq_11_at_every_sample(resist):
 
 def test_resistance_lowers_lambda_and_the_trajectory_is_regained(resist):
     summary, data = resist
-    assert not _failed(summary), _failed(summary)
+    assert not failed_criteria(summary), failed_criteria(summary)
     m = summary["metrics"]
     assert m["min_lambda_1"] < 0.5 * DEFAULT_AAN_GAINS.lambda0
     for i in (1, 2, 3):

@@ -7,44 +7,30 @@ comparisons that span runs (MPC settles faster than pole placement; the observer
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
+from scenario_runs import SCENARIOS, failed_criteria, run_named
 
-from kneecosim.orchestration.runner import run_scenario, run_single
-from kneecosim.orchestration.scenario import apply_overrides, load_scenario
-
-SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+from kneecosim.orchestration.runner import run_scenario
+from kneecosim.orchestration.scenario import load_scenario
 
 DEG = 180.0 / math.pi
 
 
-def _run(name: str, resolve, **overrides):
-    scenario = load_scenario(SCENARIOS / f"{name}.toml")
-    apply_overrides(scenario, overrides)
-    summary, data = run_single(scenario, None, resolve)
-    assert summary["status"] == "ok", summary["message"]
-    return summary, data
-
-
-def _failed(summary) -> list[str]:
-    return [f"{c['label']}: {c['value']}" for c in summary["criteria"] if not c["passed"]]
-
-
 @pytest.fixture(scope="module")
 def step_mpc(resolve):
-    return _run("fes_step", resolve)
+    return run_named("fes_step", resolve)
 
 
 @pytest.fixture(scope="module")
 def step_pp(resolve):
-    return _run("fes_step", resolve, **{"controller.mode": "pole_placement"})
+    return run_named("fes_step", resolve, **{"controller.mode": "pole_placement"})
 
 
 def test_fes_step_mpc_meets_its_acceptance(step_mpc):
     summary, data = step_mpc
-    assert not _failed(summary), _failed(summary)
+    assert not failed_criteria(summary), failed_criteria(summary)
     after = data["time"] >= 3.0
     assert np.all(np.abs(data["knee.phi"][after] * DEG - 45.0) <= 2.0)
     assert np.all((data["controller.alpha"] >= 0.0) & (data["controller.alpha"] <= 1.0))
@@ -60,16 +46,16 @@ def test_pole_placement_converges_but_mpc_settles_faster(step_mpc, step_pp):
 
 
 def test_mpc_with_observer_settles_within_two_seconds(resolve):
-    summary, _ = _run("fes_step", resolve, **{"controller.use_observer": True})
+    summary, _ = run_named("fes_step", resolve, **{"controller.use_observer": True})
     assert summary["metrics"]["settling_time"] <= 2.0
     assert summary["metrics"]["alpha_out_of_range"] == 0
 
 
 def test_disturbance_is_rejected_and_pp_input_reacts_more(resolve):
-    mpc, mpc_data = _run("fes_disturbance", resolve)
-    assert not _failed(mpc), _failed(mpc)
+    mpc, mpc_data = run_named("fes_disturbance", resolve)
+    assert not failed_criteria(mpc), failed_criteria(mpc)
     assert 7.0 < mpc["metrics"]["peak_deviation_deg"] < 13.0  # a 10 deg disturbance
-    pp, pp_data = _run("fes_disturbance", resolve, **{"controller.mode": "pole_placement"})
+    pp, pp_data = run_named("fes_disturbance", resolve, **{"controller.mode": "pole_placement"})
     # PP holds about 1 deg low (alpha is sampled at the force ripple's minimum): 2 deg band
     assert pp["metrics"]["recovery_time_2deg"] <= 2.0
     # [FES] Fig. 15: PP's input reacts much more to the disturbance than MPC's
@@ -80,14 +66,14 @@ def test_mismatch_every_case_ends_within_two_degrees(resolve, tmp_path):
     summary = run_scenario(load_scenario(SCENARIOS / "fes_mismatch.toml"), tmp_path, resolve,
                            figure=False)
     assert summary["status"] == "ok", summary["message"]
-    bad = {c["case"]: _failed(c) for c in summary["cases"] if _failed(c)}
+    bad = {c["case"]: failed_criteria(c) for c in summary["cases"] if failed_criteria(c)}
     assert not bad, bad
     assert len(summary["cases"]) == 9
 
 
 def test_full_and_simplified_muscle_models_agree(resolve):
-    summary, data = _run("fes_models", resolve)
-    assert not _failed(summary), _failed(summary)
+    summary, data = run_named("fes_models", resolve)
+    assert not failed_criteria(summary), failed_criteria(summary)
     # the original model ripples at the 25 Hz pulse rate: remove the swing (a one-period
     # moving average) and the residual's spectrum peaks at 25 Hz, several newtons peak to peak;
     # the simplified model (constant chemical control) has no such ripple
@@ -107,9 +93,9 @@ def _ripple(force: np.ndarray, period: int = 40) -> np.ndarray:
 
 
 def test_tracking_and_initial_offset(resolve, tmp_path):
-    summary, _ = _run("fes_tracking", resolve)
-    assert not _failed(summary), _failed(summary)
+    summary, _ = run_named("fes_tracking", resolve)
+    assert not failed_criteria(summary), failed_criteria(summary)
     offset = run_scenario(load_scenario(SCENARIOS / "fes_initial_offset.toml"), tmp_path,
                           resolve, figure=False)
-    bad = {c["case"]: _failed(c) for c in offset["cases"] if _failed(c)}
+    bad = {c["case"]: failed_criteria(c) for c in offset["cases"] if failed_criteria(c)}
     assert not bad, bad
