@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import control
 import numpy as np
 
 
@@ -31,6 +30,8 @@ def pole_placement_gains(poles: Sequence[float]) -> PolePlacementGains:
     A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
     B = np.array([[0.0], [0.0], [1.0]])
     distinct = len({(round(p.real, 12), round(p.imag, 12)) for p in poles}) == 3
+    import control  # python-control is slow to import: only when gains are computed
+
     K = control.place(A, B, poles) if distinct else control.acker(A, B, poles)
     K = np.real(np.asarray(K, dtype=complex)).ravel()
     return PolePlacementGains(k2=float(K[2]), k1=float(K[1]), km=float(K[0]))

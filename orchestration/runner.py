@@ -17,7 +17,6 @@ from kneecosim.orchestration.metrics import (
     compute_metrics,
     evaluate_criteria,
 )
-from kneecosim.orchestration.plotting import plot_runs
 from kneecosim.orchestration.recorder import Recorder, write_summary
 from kneecosim.orchestration.scenario import Scenario, ScenarioError, apply_overrides
 
@@ -228,6 +227,8 @@ def run_scenario(
         write_summary(out_dir / "summary.json", summary)
     if figure and scenario.plot.get("panels") and runs:
         try:
+            from kneecosim.orchestration.plotting import plot_runs  # matplotlib: only when drawing
+
             summary["figure"] = str(plot_runs(scenario.plot, runs, out_dir / "figure.png"))
         except Exception as exc:  # noqa: BLE001 - a bad figure must not lose the results
             problem = f"{type(exc).__name__}: {exc}"

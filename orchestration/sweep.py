@@ -725,13 +725,20 @@ def _dispatch(
         client = _connect(Client, scheduler, Path(tasks[0].run_dir).parent)
     else:
         n = max(1, min(workers or os.cpu_count() or 1, len(tasks)))
-        cluster = LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=":0",  # a free port: never clash with another cluster
-            silence_logs=logging.ERROR,
-        )
+        import dask
+
+        # forked workers start with this process's imports (numpy, scipy, fmpy, kneecosim)
+        # instead of importing them again: seconds saved per worker. Safe here: the client has
+        # loaded no FMU, so no embedded interpreter state is copied into the workers.
+        method = "fork" if sys.platform.startswith("linux") else "spawn"
+        with dask.config.set({"distributed.worker.multiprocessing-method": method}):
+            cluster = LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=":0",  # a free port: never clash with another cluster
+                silence_logs=logging.ERROR,
+            )
         client = Client(cluster)
     futures = []
     try:
