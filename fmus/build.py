@@ -138,6 +138,11 @@ def build_fmu(name: str, build_dir: Path | None = None, force: bool = False) -> 
         script.write_text(
             f'"""Entry module of the kneecosim {name} FMU."""\n'
             f"from kneecosim.fmus.{module_name} import {class_name}  # noqa: F401\n"
+            "\n"
+            "# pythonfmu 0.7 releases one reference to this module's namespace when it\n"
+            "# instantiates the FMU; this one keeps the namespace alive for the first instance,\n"
+            "# BlockAdapter.__init__ adds one for each next instance (fmus/base.py).\n"
+            "_NAMESPACE = globals()\n"
         )
         built = FmuBuilder.build_FMU(script, dest=tmp_path, project_files=[pkg], **BUILD_OPTIONS)
         for hook in POSTPROCESSORS:
