@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import math
-
 from kneecosim.fmus.base import BlockAdapter, Var
 from kneecosim.models import emg_estimator as estimation
+from kneecosim.models.emg import envelope_level
 from kneecosim.models.geometry import HIP_STRAIGHT, MUSCLE_NAMES, SEATED
 from kneecosim.models.parameters import (
     AAN_IDENTIFIED,
@@ -15,9 +14,6 @@ from kneecosim.models.parameters import (
 )
 
 N_CHANNELS = 4
-# Default normalisation levels: the mean rectified envelope of Gaussian noise is sqrt(2/pi)
-# times its rms, for a maximal contraction (EMG_MVC_RMS_MV) and for sensor noise at rest.
-_GAUSS_MEAN_ABS = math.sqrt(2.0 / math.pi)
 MUSCLE_SETS = {"identified": AAN_IDENTIFIED, "literature": AAN_LITERATURE}
 #: Per-muscle Hill parameters an identification file may set ([AAN] Step II, eq. 22).
 MUSCLE_PARAMETERS = {
@@ -107,7 +103,7 @@ class EmgTorqueEstimator(BlockAdapter):
             Var(
                 f"mvc_{k}",
                 "parameter",
-                _GAUSS_MEAN_ABS * EMG_MVC_RMS_MV,
+                envelope_level(EMG_MVC_RMS_MV),
                 "mV",
                 f"Envelope level of channel {k} at maximal contraction",
                 1e-9,
@@ -119,7 +115,7 @@ class EmgTorqueEstimator(BlockAdapter):
             Var(
                 f"rest_{k}",
                 "parameter",
-                _GAUSS_MEAN_ABS * EMG_SENSOR_NOISE_MV,
+                envelope_level(EMG_SENSOR_NOISE_MV),
                 "mV",
                 f"Envelope level of channel {k} at rest",
                 0,

@@ -44,6 +44,12 @@ def _as_levels(value: float | Sequence[float] | np.ndarray | None, n: int, defau
     return arr
 
 
+def envelope_level(rms: float) -> float:
+    """Mean rectified envelope of Gaussian noise of this rms: sqrt(2/pi) rms. The default
+    normalisation levels (MVC, rest) for EMG of known rms, without a calibration recording."""
+    return math.sqrt(2.0 / math.pi) * rms
+
+
 def normalise(envelope: np.ndarray, rest: np.ndarray, mvc: np.ndarray) -> np.ndarray:
     """c = (env - rest) / (mvc - rest), clipped to [0, 1]."""
     return np.clip((envelope - rest) / (mvc - rest), 0.0, 1.0)
