@@ -302,6 +302,39 @@ def finite(*values: float) -> bool:
     return all(isinstance(v, (int, float)) and math.isfinite(v) for v in values)
 
 
+def knee_parameter_vars(knee: Any, role: str = "") -> tuple[Var, ...]:
+    """J, tau_g, B, K, phi_r of MODELS.md 1 as parameters with ``knee``'s values; ``role`` starts
+    each description (e.g. "Model: " for a controller's model of the subject)."""
+
+    def text(what: str) -> str:
+        full = role + what
+        return full[:1].upper() + full[1:]
+
+    return (
+        Var(
+            "J",
+            "parameter",
+            knee.J,
+            "kg.m2",
+            text("inertia of the shank about the knee"),
+            1e-4,
+            100,
+        ),
+        Var(
+            "tau_g",
+            "parameter",
+            knee.tau_g,
+            "N.m",
+            text("gravity torque amplitude m*g*l_c"),
+            0,
+            1e3,
+        ),
+        Var("B", "parameter", knee.B, "N.m.s/rad", text("viscous damping of the joint"), 0, 1e3),
+        Var("K", "parameter", knee.K, "N.m/rad", text("elasticity of the joint"), 0, 1e4),
+        Var("phi_r", "parameter", knee.phi_r, "rad", text("rest angle of the elastic term"), -1, 3),
+    )
+
+
 def dataclass_from_vars(adapter: Any, cls: type, **extra: Any) -> Any:
     """Build a parameter dataclass from the adapter's same-named variables (plus ``extra``)."""
     from dataclasses import fields

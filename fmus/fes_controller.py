@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from kneecosim.fmus.base import BlockAdapter, Var, dataclass_from_vars
+from kneecosim.fmus.base import BlockAdapter, Var, dataclass_from_vars, knee_parameter_vars
 from kneecosim.models.fes_controller import FesControlLaw
 from kneecosim.models.parameters import (
     DEFAULT_DEMAR,
@@ -63,21 +63,37 @@ class FesController(BlockAdapter):
         Var("Nu", "parameter", _M.Nu, description="MPC control horizon (samples)", min=1, max=500),
         Var("Q", "parameter", _M.Q, "1", "MPC output weight (y in degrees)", 0, 1e6),
         Var("R", "parameter", _M.R, "1", "MPC move weight (v normalised)", 1e-9, 1e6),
-        Var("v_scale", "parameter", _M.v_scale, "rad/s3", "MPC normalisation of v in R's term",
-            1e-6, 1e9),
-        Var("reference_time_constant", "parameter", _M.reference_time_constant, "s",
+        Var(
+            "v_scale",
+            "parameter",
+            _M.v_scale,
+            "rad/s3",
+            "MPC normalisation of v in R's term",
+            1e-6,
+            1e9,
+        ),
+        Var(
+            "reference_time_constant",
+            "parameter",
+            _M.reference_time_constant,
+            "s",
             "MPC horizon reference joins the set point with this time constant (0: set point)",
-            0, 10),
-        Var("bias_time_constant", "parameter", FES_BIAS_TIME_CONSTANT or 0.0, "s",
-            "Offset-free acceleration-bias filter, true-state mode (0: off)", 0, 100),
+            0,
+            10,
+        ),
+        Var(
+            "bias_time_constant",
+            "parameter",
+            FES_BIAS_TIME_CONSTANT or 0.0,
+            "s",
+            "Offset-free acceleration-bias filter, true-state mode (0: off)",
+            0,
+            100,
+        ),
         Var("pole1", "parameter", _P[0], "1/s", "Pole placement closed-loop pole 1", -1e3, 0),
         Var("pole2", "parameter", _P[1], "1/s", "Pole placement closed-loop pole 2", -1e3, 0),
         Var("pole3", "parameter", _P[2], "1/s", "Pole placement closed-loop pole 3", -1e3, 0),
-        Var("J", "parameter", _K.J, "kg.m2", "Model: shank inertia", 1e-4, 100),
-        Var("tau_g", "parameter", _K.tau_g, "N.m", "Model: gravity torque m*g*l_c", 0, 1e3),
-        Var("B", "parameter", _K.B, "N.m.s/rad", "Model: joint damping", 0, 1e3),
-        Var("K", "parameter", _K.K, "N.m/rad", "Model: joint elasticity", 0, 1e4),
-        Var("phi_r", "parameter", _K.phi_r, "rad", "Model: rest angle of the elastic term", -1, 3),
+        *knee_parameter_vars(_K, "Model: "),
         Var("u_ch", "parameter", _D.u_ch, "1/s", "Model: chemical control", 0.01, 1e3),
         Var("Fm", "parameter", _D.Fm, "N", "Model: maximal force", 1e-3, 1e5),
         Var("Km", "parameter", _D.Km, "N/m", "Model: maximal stiffness", 1e-3, 1e8),
@@ -90,8 +106,12 @@ class FesController(BlockAdapter):
         Var("pw_threshold", "parameter", _S.pw_threshold, "s", "Recruitment threshold", 0, 1e-3),
         Var("pw_half", "parameter", _S.pw_half, "s", "Recruitment sigmoid midpoint", 0, 1e-3),
         Var("pw_slope", "parameter", _S.pw_slope, "s", "Recruitment sigmoid width", 1e-7, 1e-3),
-        Var("measure_solve_time", "parameter", False,
-            description="true: output the MPC solve wall time (makes results non-repeatable)"),
+        Var(
+            "measure_solve_time",
+            "parameter",
+            False,
+            description="true: output the MPC solve wall time (makes results non-repeatable)",
+        ),
         Var("phi0", "parameter", math.pi / 2, "rad", "Initial angle for the observer", -0.5, 2.5),
         Var("phi_ref", "input", math.pi / 2, "rad", "Set point y_d"),
         Var("dphi_ref", "input", 0.0, "rad/s", "y_d'"),
@@ -122,8 +142,13 @@ class FesController(BlockAdapter):
             depends_on=_COMMAND_INPUTS,
         ),
         Var("v", "output", 0.0, "rad/s3", "Linearised input v = y'''"),
-        Var("solve_time", "output", 0.0, "s",
-            "Wall time of the last MPC solve (0 unless measure_solve_time)"),
+        Var(
+            "solve_time",
+            "output",
+            0.0,
+            "s",
+            "Wall time of the last MPC solve (0 unless measure_solve_time)",
+        ),
         Var("fault", "output", False, description="true when the last input was invalid"),
     )
 

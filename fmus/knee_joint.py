@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from kneecosim.fmus.base import BlockAdapter, Var
+from kneecosim.fmus.base import BlockAdapter, Var, knee_parameter_vars
 from kneecosim.models import knee
 from kneecosim.models.parameters import FES_HEALTHY, KneeParams
 
@@ -18,11 +18,7 @@ class KneeJoint(BlockAdapter):
         "extension-positive. Defaults: [FES] healthy subject (Tables 3-4)."
     )
     VARIABLES = (
-        Var("J", "parameter", _P.J, "kg.m2", "Inertia of shank and foot about the knee", 1e-4, 100),
-        Var("tau_g", "parameter", _P.tau_g, "N.m", "Gravity torque amplitude m*g*l_c", 0, 1e3),
-        Var("B", "parameter", _P.B, "N.m.s/rad", "Viscous damping of the joint", 0, 1e3),
-        Var("K", "parameter", _P.K, "N.m/rad", "Elasticity of the joint", 0, 1e4),
-        Var("phi_r", "parameter", _P.phi_r, "rad", "Rest angle of the elastic term", -1, 3),
+        *knee_parameter_vars(_P, ""),
         Var("phi_stop_low", "parameter", _P.phi_stop_low, "rad", "Extension hard stop", -1, 1),
         Var("phi_stop_high", "parameter", _P.phi_stop_high, "rad", "Flexion hard stop", 1, 3),
         Var("k_stop", "parameter", _P.k_stop, "N.m/rad", "Stiffness of the hard stops", 0, 1e5),

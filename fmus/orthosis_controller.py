@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from kneecosim.fmus.base import BlockAdapter, Var, dataclass_from_vars
+from kneecosim.fmus.base import BlockAdapter, Var, dataclass_from_vars, knee_parameter_vars
 from kneecosim.models.aan import AanController
 from kneecosim.models.parameters import AAN_SUBJECT as _K
 from kneecosim.models.parameters import AAN_TAU_MAX, DEFAULT_AAN_GAINS, AanGains, KneeParams
@@ -20,11 +20,7 @@ class OrthosisController(BlockAdapter):
     )
     STATE_OWNER = "_law"
     VARIABLES = (
-        Var("J", "parameter", _K.J, "kg.m2", "Model: inertia of shank + orthosis", 1e-4, 100),
-        Var("tau_g", "parameter", _K.tau_g, "N.m", "Model: gravity torque", 0, 1e3),
-        Var("B", "parameter", _K.B, "N.m.s/rad", "Model: damping", 0, 1e3),
-        Var("K", "parameter", _K.K, "N.m/rad", "Model: elasticity", 0, 1e4),
-        Var("phi_r", "parameter", _K.phi_r, "rad", "Model: rest angle", -1, 3),
+        *knee_parameter_vars(_K, "Model (subject + orthosis): "),
         Var("lambda0", "parameter", _G.lambda0, "1/s", "lambda at zero error and effort", 0, 1e4),
         Var("Kd", "parameter", _G.Kd, "N.m.s/rad", "Damping gain on s", 0, 1e4),
         Var("K1", "parameter", _G.K1, "1/rad", "Error gain of lambda, eq. (11)", 0, 1e4),

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from kneecosim.fmus.base import BlockAdapter, Var, dataclass_from_vars
+from kneecosim.fmus.base import BlockAdapter, Var, dataclass_from_vars, knee_parameter_vars
 from kneecosim.fmus.emg_torque_estimator import GEOMETRIES, MUSCLE_SETS, N_CHANNELS, _choice
 from kneecosim.models import wearer as person
 from kneecosim.models.parameters import AAN_SUBJECT as _K
@@ -72,11 +72,7 @@ class Wearer(BlockAdapter):
         Var("seed", "parameter", 0, description="Seed of the EMG noise", min=0, max=2**31 - 1),
         Var("emg_rms", "parameter", EMG_MVC_RMS_MV, "mV", "EMG rms at full excitation", 0, 100),
         Var("sensor_noise", "parameter", EMG_SENSOR_NOISE_MV, "mV", "Sensor noise rms", 0, 100),
-        Var("J", "parameter", _K.J, "kg.m2", "Shank + orthosis inertia (needed torque)", 1e-4, 100),
-        Var("tau_g", "parameter", _K.tau_g, "N.m", "Gravity torque (needed torque)", 0, 1e3),
-        Var("B", "parameter", _K.B, "N.m.s/rad", "Damping (needed torque)", 0, 1e3),
-        Var("K", "parameter", _K.K, "N.m/rad", "Elasticity (needed torque)", 0, 1e4),
-        Var("phi_r", "parameter", _K.phi_r, "rad", "Rest angle (needed torque)", -1, 3),
+        *knee_parameter_vars(_K, "For the needed torque: "),
         Var("phi", "input", 1.2217304763960306, "rad", "Knee flexion angle"),
         Var("dphi", "input", 0.0, "rad/s", "Knee flexion angular velocity"),
         Var("phi_ref", "input", 1.2217304763960306, "rad", "Desired knee angle (intention)"),
