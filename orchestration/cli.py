@@ -153,6 +153,18 @@ def apply_stop_time(scenario: Any, stop_time: float | None) -> None:
         raise UsageError(f"--stop-time {stop_time}: {exc}") from None
 
 
+def add_override_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--set INSTANCE.VARIABLE=VALUE`` (repeatable) and ``--stop-time T``, as run and
+    export-ssp take them (see :func:`parse_overrides`, :func:`apply_stop_time`)."""
+    parser.add_argument(
+        "--set",
+        action="append",
+        metavar="INSTANCE.VARIABLE=VALUE",
+        help="override a start value (repeatable)",
+    )
+    parser.add_argument("--stop-time", type=float, default=None, help="simulated stop time, s")
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from kneecosim.orchestration.runner import run_scenario
 
@@ -219,14 +231,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_build)
 
     p = sub.add_parser("run", help="run a co-simulation scenario")
-    p.add_argument("scenario", help="scenario file (.toml)")
+    p.add_argument("scenario", help="scenario file (.toml, or an SSP package .ssp)")
     p.add_argument("--out", help="output folder (default: runs/<scenario>)")
-    p.add_argument(
-        "--set",
-        action="append",
-        metavar="INSTANCE.VARIABLE=VALUE",
-        help="override a start value (repeatable)",
-    )
+    add_override_arguments(p)
     p.add_argument(
         "--params",
         action="append",
@@ -234,7 +241,6 @@ def build_parser() -> argparse.ArgumentParser:
         help='TOML file of "instance.variable" = value start values, e.g. from '
         "'kneecosim identify' (repeatable; --set wins)",
     )
-    p.add_argument("--stop-time", type=float, default=None, help="simulated stop time, s")
     p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_run)

@@ -444,6 +444,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: Any) -> None:
+    from kneecosim.orchestration.cli import add_override_arguments
+
     p = subparsers.add_parser(
         "export-ssp",
         help="write a scenario as an SSP 1.0 package (SystemStructure.ssd + FMUs)",
@@ -452,13 +454,7 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("scenario", help="scenario file (.toml or .ssp)")
     p.add_argument("--out", help="the .ssp to write (default: SCENARIO with .ssp)")
-    p.add_argument(
-        "--set",
-        action="append",
-        metavar="INSTANCE.VARIABLE=VALUE",
-        help="override a start value before exporting (repeatable)",
-    )
-    p.add_argument("--stop-time", type=float, default=None, help="simulated stop time, s")
+    add_override_arguments(p)
     p.add_argument(
         "--algorithm",
         choices=("gauss-seidel", "jacobi"),
