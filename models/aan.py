@@ -33,8 +33,7 @@ from kneecosim.models.parameters import (
 )
 
 
-def aan_lambda(e: float, tau_h: float, tau_hd: float, gains: AanGains = DEFAULT_AAN_GAINS
-               ) -> float:
+def aan_lambda(e: float, tau_h: float, tau_hd: float, gains: AanGains = DEFAULT_AAN_GAINS) -> float:
     """[AAN] eq. (11): lambda0 (1 + K1 |e|) / (1 + K2 |tau_h - tau_hd|), e in rad, torques N m."""
     return gains.lambda0 * (1.0 + gains.K1 * abs(e)) / (1.0 + gains.K2 * abs(tau_h - tau_hd))
 

@@ -62,8 +62,9 @@ class SinusoidTrajectory:
         return mid + amp * c, -amp * w * s, -amp * w * w * c
 
 
-def assist_schedule(strong_share: float = 0.85, weak_share: float = 0.4
-                    ) -> tuple[IntentionWindow, ...]:
+def assist_schedule(
+    strong_share: float = 0.85, weak_share: float = 0.4
+) -> tuple[IntentionWindow, ...]:
     """[AAN] Fig. 5: passive 0-12 s, strong effort 12-24 s, passive 25-32 s, weaker 32-49 s.
 
     Shares chosen so the wearer's peaks (~20 and ~9.5 N m on this trajectory) are of the
@@ -125,17 +126,31 @@ def run_aan_closed_loop(
 ) -> AanLoopResult:
     """Run the loop for ``duration`` s; the knee starts at phi0 (default phi_d(0)), at rest."""
     traj = trajectory or SinusoidTrajectory()
-    wearer = SimulatedWearer(schedule, traj, knee, wearer_params, geometry, AAN_EMG_CHANNELS,
-                             fs=1.0 / dt, seed=seed)
+    wearer = SimulatedWearer(
+        schedule, traj, knee, wearer_params, geometry, AAN_EMG_CHANNELS, fs=1.0 / dt, seed=seed
+    )
     rest, mvc = calibrate_levels(wearer.record(0.0, 3.0), wearer.record(1.0, 3.0, seed + 2))
-    estimator = EmgTorqueEstimator(estimator_params, geometry, AAN_CHANNEL_MAP, mvc=mvc,
-                                   rest=rest)
+    estimator = EmgTorqueEstimator(estimator_params, geometry, AAN_CHANNEL_MAP, mvc=mvc, rest=rest)
     controller = AanController(knee, gains, tau_max)
     n = int(round(duration / dt))
     phi = traj(0.0)[0] if phi0 is None else phi0
     dphi = dphi0
-    cols = {k: [0.0] * n for k in ("phi", "dphi", "phi_d", "tau_e", "tau_w", "tau_wd", "tau_h",
-                                    "tau_hd", "intended", "lam", "s")}
+    cols = {
+        k: [0.0] * n
+        for k in (
+            "phi",
+            "dphi",
+            "phi_d",
+            "tau_e",
+            "tau_w",
+            "tau_wd",
+            "tau_h",
+            "tau_hd",
+            "intended",
+            "lam",
+            "s",
+        )
+    }
     faults = [False] * n
     emg_rows = []
     for k in range(n):
@@ -143,10 +158,10 @@ def run_aan_closed_loop(
         phi_d, dphi_d, ddphi_d = traj(t)
         tau_w, tau_wd, emg = wearer.step(t, dt, phi, dphi)
         tau_h, tau_hd, _ = estimator.update(dt, emg, phi, dphi)
-        tau_e, lam, s, fault = controller.update(t, dt, phi, dphi, phi_d, dphi_d, ddphi_d,
-                                                 tau_h, tau_hd)
-        row = (phi, dphi, phi_d, tau_e, tau_w, tau_wd, tau_h, tau_hd, wearer.intended_last,
-               lam, s)
+        tau_e, lam, s, fault = controller.update(
+            t, dt, phi, dphi, phi_d, dphi_d, ddphi_d, tau_h, tau_hd
+        )
+        row = (phi, dphi, phi_d, tau_e, tau_w, tau_wd, tau_h, tau_hd, wearer.intended_last, lam, s)
         for key, value in zip(cols, row, strict=True):
             cols[key][k] = value
         faults[k] = fault

@@ -87,8 +87,9 @@ class ShankFootInertia:
         return self.mass * G * self.com_distance
 
 
-def shank_foot_inertia(body_mass: float, height: float, sex: str = "male",
-                       include_foot: bool = True) -> ShankFootInertia:
+def shank_foot_inertia(
+    body_mass: float, height: float, sex: str = "male", include_foot: bool = True
+) -> ShankFootInertia:
     """m, l_c, J of shank (+ foot) from De Leva (1996) Table 4 for a body mass (kg), height (m).
 
     See the module docstring for the segment lengths from height and the foot placement.
@@ -110,5 +111,6 @@ def shank_foot_inertia(body_mass: float, height: float, sex: str = "male",
         mass += mf
         moment += mf * ls
         inertia += mf * (rf * rf + ls * ls)
-    return ShankFootInertia(mass, moment / mass, inertia, ls, lf, sex, body_mass, height,
-                            include_foot)
+    return ShankFootInertia(
+        mass, moment / mass, inertia, ls, lf, sex, body_mass, height, include_foot
+    )

@@ -29,15 +29,18 @@ from kneecosim.models.parameters import DEFAULT_EMG_FILTER, EmgFilterParams
 
 def design_filters(params: EmgFilterParams = DEFAULT_EMG_FILTER) -> tuple[np.ndarray, np.ndarray]:
     """(sos_highpass, sos_lowpass), Butterworth, digital at params.fs."""
-    hp = signal.butter(params.highpass_order, params.highpass_hz, "highpass", fs=params.fs,
-                       output="sos")
-    lp = signal.butter(params.lowpass_order, params.lowpass_hz, "lowpass", fs=params.fs,
-                       output="sos")
+    hp = signal.butter(
+        params.highpass_order, params.highpass_hz, "highpass", fs=params.fs, output="sos"
+    )
+    lp = signal.butter(
+        params.lowpass_order, params.lowpass_hz, "lowpass", fs=params.fs, output="sos"
+    )
     return hp, lp
 
 
-def _as_levels(value: float | Sequence[float] | np.ndarray | None, n: int, default: float
-               ) -> np.ndarray:
+def _as_levels(
+    value: float | Sequence[float] | np.ndarray | None, n: int, default: float
+) -> np.ndarray:
     if value is None:
         return np.full(n, default)
     arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
@@ -73,7 +76,9 @@ def envelope_offline(
 
 
 def calibrate_levels(
-    rest_raw: np.ndarray, mvc_raw: np.ndarray, params: EmgFilterParams = DEFAULT_EMG_FILTER,
+    rest_raw: np.ndarray,
+    mvc_raw: np.ndarray,
+    params: EmgFilterParams = DEFAULT_EMG_FILTER,
     settle: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(rest, mvc) per channel: mean causal-pipeline envelope of a rest and an MVC recording.
@@ -86,7 +91,7 @@ def calibrate_levels(
         raw = np.atleast_2d(np.asarray(raw, dtype=float).T).T
         pipe = EmgPipeline(raw.shape[1], params=params)
         env = pipe.envelope(raw)
-        levels.append(env[int(settle * params.fs):].mean(axis=0))
+        levels.append(env[int(settle * params.fs) :].mean(axis=0))
     return levels[0], levels[1]
 
 

@@ -79,8 +79,9 @@ class EmgTorqueEstimator:
         self._a = [float(v) for v in state["activation"]]
         self._c = [float(v) for v in state["c"]]
 
-    def update(self, dt: float, emg: Sequence[float], phi: float, dphi: float
-               ) -> tuple[float, float, np.ndarray]:
+    def update(
+        self, dt: float, emg: Sequence[float], phi: float, dphi: float
+    ) -> tuple[float, float, np.ndarray]:
         """One raw EMG sample per channel (mV) and the measured knee state ->
         (tau_h, tau_hd in N m extension-positive, activations (8,))."""
         self._c = c = self.pipeline.process_sample(emg)

@@ -65,16 +65,36 @@ def simulate_fes(
     ``angle_noise_std`` (rad) adds white noise to the angle the controller reads.
     """
     reference = reference if reference is not None else Reference()
-    ctrl = FesControlLaw(mode=mode, use_observer=use_observer,
-                         knee=controller_knee if controller_knee is not None else plant_knee,
-                         demar=demar, geom=geom, stim=stim, mpc=mpc, pp=pp, observer=observer)
+    ctrl = FesControlLaw(
+        mode=mode,
+        use_observer=use_observer,
+        knee=controller_knee if controller_knee is not None else plant_knee,
+        demar=demar,
+        geom=geom,
+        stim=stim,
+        mpc=mpc,
+        pp=pp,
+        observer=observer,
+    )
     ctrl.reset(phi0, dphi0)
     muscle = DemarMuscle(muscle_model, demar, geom, stim)
     n = int(round(duration / h))
     every = max(1, int(round(mpc.Ts / h)))
     rng = np.random.default_rng(seed) if angle_noise_std > 0.0 else None
-    cols = ("t", "phi", "dphi", "alpha", "pulse_width", "Kc", "Fc", "phi_ref", "v",
-            "solve_time", "fault", "tau_disturbance")
+    cols = (
+        "t",
+        "phi",
+        "dphi",
+        "alpha",
+        "pulse_width",
+        "Kc",
+        "Fc",
+        "phi_ref",
+        "v",
+        "solve_time",
+        "fault",
+        "tau_disturbance",
+    )
     rec: dict[str, list[float]] = {k: [0.0] * n for k in cols}
     phi, dphi = phi0, dphi0
     alpha = pw = v = st = 0.0
@@ -85,8 +105,13 @@ def simulate_fes(
         if k % every == 0:
             phi_meas = phi + float(rng.normal(0.0, angle_noise_std)) if rng is not None else phi
             cmd = ctrl.update(t, phi_meas, dphi, muscle.Kc, muscle.Fc, yd, dyd, ddyd, dddyd)
-            alpha, pw, v, st, fault = (cmd.alpha, cmd.pulse_width, cmd.v, cmd.solve_time,
-                                       float(cmd.fault))
+            alpha, pw, v, st, fault = (
+                cmd.alpha,
+                cmd.pulse_width,
+                cmd.v,
+                cmd.solve_time,
+                float(cmd.fault),
+            )
         tau_d = tau_disturbance(t) if tau_disturbance is not None else 0.0
         rec["t"][k] = t
         rec["phi"][k] = phi
@@ -118,14 +143,26 @@ def timing_statistics(**kwargs: object) -> dict[str, float]:
     st = r["solve_time"][r["solve_time"] > 0.0]
     out = {"wall_per_simulated_s": wall / float(r["t"][-1] + (r["t"][1] - r["t"][0]))}
     if len(st):
-        out.update(solve_median=float(np.median(st)), solve_p99=float(np.percentile(st, 99)),
-                   solve_max=float(st.max()), n_solves=float(len(st)))
+        out.update(
+            solve_median=float(np.median(st)),
+            solve_p99=float(np.percentile(st, 99)),
+            solve_max=float(st.max()),
+            n_solves=float(len(st)),
+        )
     return out
 
 
 if __name__ == "__main__":  # python -m kneecosim.models.fes_closed_loop
-    for label, kw in [("MPC, true states", {}), ("MPC, observer", {"use_observer": True}),
-                      ("PP, true states", {"mode": "pole_placement"})]:
+    for label, kw in [
+        ("MPC, true states", {}),
+        ("MPC, observer", {"use_observer": True}),
+        ("PP, true states", {"mode": "pole_placement"}),
+    ]:
         stats = timing_statistics(**kw)
-        print(label, {k: (f"{v * 1e6:.1f} us" if k.startswith("solve") else f"{v:.4g}")
-                      for k, v in stats.items()})
+        print(
+            label,
+            {
+                k: (f"{v * 1e6:.1f} us" if k.startswith("solve") else f"{v:.4g}")
+                for k, v in stats.items()
+            },
+        )

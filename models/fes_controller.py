@@ -76,7 +76,8 @@ class FesControlLaw:
     ) -> None:
         if mode not in CONTROL_MODES:
             raise ValueError(
-                f"unknown FES control mode {mode!r}; valid: {', '.join(CONTROL_MODES)}")
+                f"unknown FES control mode {mode!r}; valid: {', '.join(CONTROL_MODES)}"
+            )
         self.mode = mode
         self.use_observer = bool(use_observer)
         self.stim = stim
@@ -89,9 +90,11 @@ class FesControlLaw:
         self.observer = KneeMuscleEkf(c, observer) if self.use_observer else None
         # Offset-free term in the true-state mode (the observer mode estimates it as a state
         # when ObserverParams.estimate_disturbance).
-        self.bias_estimator = (AccelerationBiasEstimator(bias_time_constant)
-                               if bias_time_constant is not None and not self.use_observer
-                               else None)
+        self.bias_estimator = (
+            AccelerationBiasEstimator(bias_time_constant)
+            if bias_time_constant is not None and not self.use_observer
+            else None
+        )
         self.reset(math.pi / 2)
 
     # --- state --------------------------------------------------------------------------
@@ -113,8 +116,7 @@ class FesControlLaw:
             "t_prev": self._t_prev,
             "mpc": self.mpc.get_state() if self.mpc is not None else None,
             "observer": self.observer.get_state() if self.observer is not None else None,
-            "bias": (self.bias_estimator.get_state() if self.bias_estimator is not None
-                     else None),
+            "bias": (self.bias_estimator.get_state() if self.bias_estimator is not None else None),
         }
 
     def set_state(self, state: dict[str, object]) -> None:
@@ -134,8 +136,9 @@ class FesControlLaw:
         return self.observer.state if self.observer is not None else None
 
     # --- control ------------------------------------------------------------------------
-    def _valid(self, phi: float, dphi: float, Kc: float, Fc: float,
-               ref: tuple[float, float, float, float]) -> bool:
+    def _valid(
+        self, phi: float, dphi: float, Kc: float, Fc: float, ref: tuple[float, float, float, float]
+    ) -> bool:
         lim = self.limits
         if not (lim.phi_range[0] <= phi <= lim.phi_range[1]):  # False for NaN
             return False
@@ -143,11 +146,24 @@ class FesControlLaw:
             return False
         if self.use_observer:
             return True
-        return (abs(dphi) <= lim.dphi_max and lim.Kc_range[0] <= Kc <= lim.Kc_range[1]
-                and lim.Fc_range[0] <= Fc <= lim.Fc_range[1])
+        return (
+            abs(dphi) <= lim.dphi_max
+            and lim.Kc_range[0] <= Kc <= lim.Kc_range[1]
+            and lim.Fc_range[0] <= Fc <= lim.Fc_range[1]
+        )
 
-    def update(self, t: float, phi: float, dphi: float, Kc: float, Fc: float,
-               yd: float, dyd: float, ddyd: float, dddyd: float) -> FesCommand:
+    def update(
+        self,
+        t: float,
+        phi: float,
+        dphi: float,
+        Kc: float,
+        Fc: float,
+        yd: float,
+        dyd: float,
+        ddyd: float,
+        dddyd: float,
+    ) -> FesCommand:
         """One control period at time t. With the observer only phi is read.
 
         Returns alpha in [0, 1] and pulse width in [0, pw_max] whatever the inputs; invalid
@@ -185,8 +201,12 @@ class FesControlLaw:
         self._alpha = cmd.alpha
         return cmd
 
-    def _control(self, x: tuple[float, float, float, float], bias: float,
-                 ref: tuple[float, float, float, float]) -> FesCommand:
+    def _control(
+        self,
+        x: tuple[float, float, float, float],
+        bias: float,
+        ref: tuple[float, float, float, float],
+    ) -> FesCommand:
         c = self.coeffs
         # Model with the bias: f4 -> f4 + d, so L_f^2 h -> L_f^2 h + d, L_f^3 h -> + a8 d.
         _, lf2, lf3, lglf2 = lie_derivatives(x, c)
@@ -204,5 +224,10 @@ class FesControlLaw:
         if not math.isfinite(alpha):
             return _SAFE
         alpha = min(1.0, max(0.0, alpha))
-        return FesCommand(alpha=alpha, pulse_width=pulse_width_for(alpha, self.stim), v=v,
-                          solve_time=solve_time, fault=False)
+        return FesCommand(
+            alpha=alpha,
+            pulse_width=pulse_width_for(alpha, self.stim),
+            v=v,
+            solve_time=solve_time,
+            fault=False,
+        )

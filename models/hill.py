@@ -100,16 +100,18 @@ def activation_step_unchecked(
     return a_inf + (a - a_inf) * np.exp(g * (-dt / tau_act))
 
 
-def steady_state_activation(c: np.ndarray | float, tau_act: float = 0.02,
-                            tau_deact: float = 0.06) -> np.ndarray:
+def steady_state_activation(
+    c: np.ndarray | float, tau_act: float = 0.02, tau_deact: float = 0.06
+) -> np.ndarray:
     """Fixed point of eq. (5): a = c / (beta + (1 - beta) c), beta = tau_act / tau_deact."""
     beta = tau_act / tau_deact
     c = clean_unit(c)
     return c / (beta + (1.0 - beta) * c)
 
 
-def excitation_for_activation(a: np.ndarray | float, tau_act: float = 0.02,
-                              tau_deact: float = 0.06) -> np.ndarray:
+def excitation_for_activation(
+    a: np.ndarray | float, tau_act: float = 0.02, tau_deact: float = 0.06
+) -> np.ndarray:
     """Inverse of ``steady_state_activation``: c = beta a / (1 - (1 - beta) a)."""
     beta = tau_act / tau_deact
     a = clean_unit(a)
@@ -260,8 +262,15 @@ class ScalarHill:
         active = []
         tau_hd = 0.0
         nig = self._neg_inv_gamma
-        for c, d, lst, ilo, ivm, fmax in zip(self._c, self._d, self._l_s_t, self._inv_l_o_m,
-                                             self._inv_v_max, self._f_max, strict=True):
+        for c, d, lst, ilo, ivm, fmax in zip(
+            self._c,
+            self._d,
+            self._l_s_t,
+            self._inv_l_o_m,
+            self._inv_v_max,
+            self._f_max,
+            strict=True,
+        ):
             l_mt = c[0] + p * (c[1] + p * (c[2] + p * (c[3] + p * c[4])))
             r = d[0] + p * (d[1] + p * (d[2] + p * d[3]))
             lbar = (l_mt - lst) * ilo

@@ -95,8 +95,9 @@ def derivatives(x: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray]:
     return dx, derivative(dx, fs)
 
 
-def filtered_kinematics(phi: np.ndarray, fs: float, cutoff: float, order: int = 4
-                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def filtered_kinematics(
+    phi: np.ndarray, fs: float, cutoff: float, order: int = 4
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Zero-lag filtered angle and its first two derivatives (MODELS.md 6, [AAN] III.B)."""
     phi_f = zero_lag_lowpass(phi, fs, cutoff, order)
     dphi, ddphi = derivatives(phi_f, fs)
@@ -151,8 +152,9 @@ class LinearFit:
         return self.std_errors[self.names.index(name)]
 
 
-def linear_least_squares(A: np.ndarray, b: np.ndarray, names: Sequence[str],
-                         lags: int = 0) -> LinearFit:
+def linear_least_squares(
+    A: np.ndarray, b: np.ndarray, names: Sequence[str], lags: int = 0
+) -> LinearFit:
     """Solve A x = b in the least-squares sense. Standard errors: Newey-West with ``lags``
     (``hac_covariance``); lags = 0 is the plain white-noise formula s^2 (A^T A)^-1."""
     A = np.asarray(A, dtype=float)
@@ -167,8 +169,14 @@ def linear_least_squares(A: np.ndarray, b: np.ndarray, names: Sequence[str],
     else:
         cov = float(res @ res) / (n - p) * np.linalg.pinv(A.T @ A)
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    return LinearFit(tuple(names), tuple(float(v) for v in x), tuple(float(v) for v in se),
-                     float(np.sqrt(np.mean(res**2))), r_squared(b, A @ x), n)
+    return LinearFit(
+        tuple(names),
+        tuple(float(v) for v in x),
+        tuple(float(v) for v in se),
+        float(np.sqrt(np.mean(res**2))),
+        r_squared(b, A @ x),
+        n,
+    )
 
 
 def _lags(fs: float, cutoff: float, settings: IdentificationSettings) -> int:
@@ -203,7 +211,7 @@ def release_index(phi_f: np.ndarray, tolerance: float) -> int:
     """Index where the shank leaves its release angle (the largest excursion from the final
     rest): the first sample after that excursion that has moved more than ``tolerance`` rad."""
     n = len(phi_f)
-    rest = float(np.median(phi_f[-max(n // 10, 1):]))
+    rest = float(np.median(phi_f[-max(n // 10, 1) :]))
     peak = int(np.argmax(np.abs(phi_f - rest)))
     moved = np.nonzero(np.abs(phi_f[peak:] - phi_f[peak]) > tolerance)[0]
     return peak + (int(moved[0]) if len(moved) else 0)
@@ -242,12 +250,14 @@ def identify_pendulum(
     if np.count_nonzero(window) < 10 * 2:
         raise ValueError(
             f"the free swing window {t_start:.3f}..{t_end:.3f} s is too short "
-            f"(record {t[0]:.3f}..{t[-1]:.3f} s)")
+            f"(record {t[0]:.3f}..{t[-1]:.3f} s)"
+        )
     A = np.column_stack((-dphi[window], -(phi_f[window] - phi_r)))
     b = J * ddphi[window] - tau_g * cos_f[window]
     fit = linear_least_squares(A, b, ("B", "K"), _lags(fs, fc, settings))
-    return PendulumResult(J, tau_g, phi_r, fit.value("B"), fit.value("K"), fit,
-                          float(t_start), float(t_end), fc)
+    return PendulumResult(
+        J, tau_g, phi_r, fit.value("B"), fit.value("K"), fit, float(t_start), float(t_end), fc
+    )
 
 
 # ------------------------------------------------------------------ [AAN] step I
@@ -314,8 +324,9 @@ class StepIProtocol:
             t_move = k * period + self.hold_duration
             if k == len(angles) - 1 or t < t_move:
                 return angles[k], 0.0, 0.0
-            y, dy, ddy, _ = smooth_reference(t, angles[k], angles[k + 1], t_move,
-                                             self.move_duration)
+            y, dy, ddy, _ = smooth_reference(
+                t, angles[k], angles[k + 1], t_move, self.move_duration
+            )
             return y, dy, ddy
         tc = min(t - self.chirp_start, self.chirp_duration)
         rate = (self.chirp_f1 - self.chirp_f0) / self.chirp_duration
@@ -327,8 +338,9 @@ class StepIProtocol:
         return mid - amp * c, amp * s_ * dpsi, amp * (c * dpsi * dpsi + s_ * ddpsi)
 
 
-def find_static_holds(time: np.ndarray, dphi_f: np.ndarray, still_speed: float,
-                      min_duration: float, trim: float) -> list[tuple[int, int]]:
+def find_static_holds(
+    time: np.ndarray, dphi_f: np.ndarray, still_speed: float, min_duration: float, trim: float
+) -> list[tuple[int, int]]:
     """Index ranges [i0, i1) where |phi'| < still_speed for at least min_duration s, each
     shortened by ``trim`` s at both ends (filter transients)."""
     still = np.abs(dphi_f) < still_speed
@@ -343,8 +355,9 @@ def find_static_holds(time: np.ndarray, dphi_f: np.ndarray, still_speed: float,
     return holds
 
 
-def identify_static(holds: Sequence[StaticHold], phi_r: float, tau_g: float | None = None
-                    ) -> LinearFit:
+def identify_static(
+    holds: Sequence[StaticHold], phi_r: float, tau_g: float | None = None
+) -> LinearFit:
     """[AAN] eq. (20) in phi (MODELS.md 0): tau_e = tau_g cos(phi) - K (phi - phi_r) at rest.
 
     With ``tau_g`` None both tau_g and K are fitted (needs >= 3 holds at different angles);
@@ -353,8 +366,9 @@ def identify_static(holds: Sequence[StaticHold], phi_r: float, tau_g: float | No
     phi = np.array([h.phi for h in holds])
     tau = np.array([h.tau_e for h in holds])
     if tau_g is None:
-        return linear_least_squares(np.column_stack((np.cos(phi), -(phi - phi_r))), tau,
-                                    ("tau_g", "K"))
+        return linear_least_squares(
+            np.column_stack((np.cos(phi), -(phi - phi_r))), tau, ("tau_g", "K")
+        )
     return linear_least_squares((-(phi - phi_r))[:, None], tau - tau_g * np.cos(phi), ("K",))
 
 
@@ -381,16 +395,22 @@ def identify_orthosis(
     fc, order = settings.orthosis_cutoff, settings.filter_order
     phi_f, dphi, ddphi = filtered_kinematics(phi, fs, fc, order)
     tau_f = zero_lag_lowpass(tau_e, fs, fc, order)
-    ranges = find_static_holds(t, dphi, settings.hold_still_speed, settings.hold_min_duration,
-                               settings.hold_trim)
-    holds = tuple(StaticHold(float(t[i0]), float(t[i1 - 1]), float(np.mean(phi[i0:i1])),
-                             float(np.mean(tau_e[i0:i1]))) for i0, i1 in ranges)
+    ranges = find_static_holds(
+        t, dphi, settings.hold_still_speed, settings.hold_min_duration, settings.hold_trim
+    )
+    holds = tuple(
+        StaticHold(
+            float(t[i0]), float(t[i1 - 1]), float(np.mean(phi[i0:i1])), float(np.mean(tau_e[i0:i1]))
+        )
+        for i0, i1 in ranges
+    )
     need = 3 if tau_g is None else 2
     angles = {round(math.degrees(h.phi)) for h in holds}
     if len(angles) < need:
         raise ValueError(
             f"found {len(holds)} static hold(s) at {len(angles)} distinct angle(s); eq. (20) "
-            f"needs holds at >= {need} angles (still for >= {settings.hold_min_duration} s)")
+            f"needs holds at >= {need} angles (still for >= {settings.hold_min_duration} s)"
+        )
     static = identify_static(holds, phi_r, tau_g)
     K = static.value("K")
     tau_g_value = static.value("tau_g") if tau_g is None else float(tau_g)
@@ -405,13 +425,29 @@ def identify_orthosis(
     rhs = tau_g_value * cos_f - K * (phi_f - phi_r) - tau_f
     A = np.column_stack((ddphi[moving], dphi[moving]))
     dynamic = linear_least_squares(A, rhs[moving], ("J", "B"), _lags(fs, fc, settings))
-    return OrthosisResult(dynamic.value("J"), dynamic.value("B"), K, tau_g_value, phi_r,
-                          tau_g is None, holds, static, dynamic)
+    return OrthosisResult(
+        dynamic.value("J"),
+        dynamic.value("B"),
+        K,
+        tau_g_value,
+        phi_r,
+        tau_g is None,
+        holds,
+        static,
+        dynamic,
+    )
 
 
-def inverse_dynamics_torque(phi_f: np.ndarray, dphi: np.ndarray, ddphi: np.ndarray,
-                            J: float, B: float, K: float, tau_g: float, phi_r: float
-                            ) -> np.ndarray:
+def inverse_dynamics_torque(
+    phi_f: np.ndarray,
+    dphi: np.ndarray,
+    ddphi: np.ndarray,
+    J: float,
+    B: float,
+    K: float,
+    tau_g: float,
+    phi_r: float,
+) -> np.ndarray:
     """Extension torque acting on the shank, MODELS.md 1 solved for tau_ext:
     tau_ext = tau_g cos(phi) - K (phi - phi_r) - J phi'' - B phi'."""
     return tau_g * np.cos(phi_f) - K * (phi_f - phi_r) - J * ddphi - B * dphi
@@ -422,8 +458,9 @@ MUSCLE_GROUPS: dict[str, tuple[int, ...]] = {"extensors": (0, 1, 2, 3), "flexors
 STEP_II_PARAMETERS = ("l_s_t", "l_o_m", "F_max", "S_c")  # [AAN] eq. (23) order
 
 
-def activation_series(c: np.ndarray, fs: float, tau_act: float = 0.02,
-                      tau_deact: float = 0.06) -> np.ndarray:
+def activation_series(
+    c: np.ndarray, fs: float, tau_act: float = 0.02, tau_deact: float = 0.06
+) -> np.ndarray:
     """[AAN] eq. (5) along a record of excitations c (N, muscles), exact step per sample
     (``hill.activation_step``), starting from a = c[0]'s steady state."""
     c = hill.clean_unit(np.asarray(c, dtype=float))
@@ -449,9 +486,15 @@ class MuscleGroupModel:
     columns (l_s_t, l_o_m, F_max, S_c) (``STEP_II_PARAMETERS``).
     """
 
-    def __init__(self, muscles: Sequence[int], phi: np.ndarray, dphi: np.ndarray,
-                 activation: np.ndarray, params: HillMuscleParams,
-                 geometry: KneeMuscleGeometry = SEATED) -> None:
+    def __init__(
+        self,
+        muscles: Sequence[int],
+        phi: np.ndarray,
+        dphi: np.ndarray,
+        activation: np.ndarray,
+        params: HillMuscleParams,
+        geometry: KneeMuscleGeometry = SEATED,
+    ) -> None:
         idx = np.asarray(muscles, dtype=int)
         self.muscles = tuple(int(j) for j in idx)
         p = np.clip(np.asarray(phi, dtype=float), hill.PHI_GEOMETRY_MIN, hill.PHI_GEOMETRY_MAX)
@@ -469,21 +512,28 @@ class MuscleGroupModel:
         l_s_t, l_o_m, f_max, s_c = np.asarray(X, dtype=float).T
         r = self._r * s_c
         lbar = np.fmax(self._l_mt * s_c - l_s_t, 0.0) / l_o_m
-        vbar = np.clip(r * self._dphi / (self._v_max_factor * l_o_m), -hill.VBAR_LIMIT,
-                       hill.VBAR_LIMIT)
+        vbar = np.clip(
+            r * self._dphi / (self._v_max_factor * l_o_m), -hill.VBAR_LIMIT, hill.VBAR_LIMIT
+        )
         active = np.exp(-((lbar - 1.0) ** 2) / self._gamma) * hill.force_velocity(vbar)
         return f_max * (self._a * active + self._b_m * vbar) * r
 
 
 def parameter_matrix(params: HillMuscleParams, muscles: Sequence[int]) -> np.ndarray:
     """(muscles, 4) matrix of (l_s_t, l_o_m, F_max, S_c)."""
-    return np.array([[getattr(params, name)[j] for name in STEP_II_PARAMETERS]
-                     for j in muscles], dtype=float)
+    return np.array(
+        [[getattr(params, name)[j] for name in STEP_II_PARAMETERS] for j in muscles], dtype=float
+    )
 
 
-def muscle_torque_series(a: np.ndarray, phi: np.ndarray, dphi: np.ndarray,
-                         params: HillMuscleParams, geometry: KneeMuscleGeometry = SEATED,
-                         muscles: Sequence[int] | None = None) -> np.ndarray:
+def muscle_torque_series(
+    a: np.ndarray,
+    phi: np.ndarray,
+    dphi: np.ndarray,
+    params: HillMuscleParams,
+    geometry: KneeMuscleGeometry = SEATED,
+    muscles: Sequence[int] | None = None,
+) -> np.ndarray:
     """Per-muscle extension torque F_mt_j r_j along a record, [AAN] eqs. (4), (6)-(9):
     shape (N, len(muscles)), all 8 muscles by default (``MuscleGroupModel``)."""
     idx = tuple(range(len(MUSCLE_NAMES))) if muscles is None else tuple(muscles)
@@ -491,8 +541,9 @@ def muscle_torque_series(a: np.ndarray, phi: np.ndarray, dphi: np.ndarray,
     return model.torques(parameter_matrix(params, idx))
 
 
-def with_muscle_values(params: HillMuscleParams, muscle: int, values: Sequence[float]
-                       ) -> HillMuscleParams:
+def with_muscle_values(
+    params: HillMuscleParams, muscle: int, values: Sequence[float]
+) -> HillMuscleParams:
     """Copy of params with muscle j's (l_s_t, l_o_m, F_max, S_c) replaced."""
     changes = {}
     for name, value in zip(STEP_II_PARAMETERS, values, strict=True):
@@ -502,8 +553,9 @@ def with_muscle_values(params: HillMuscleParams, muscle: int, values: Sequence[f
     return replace(params, **changes)
 
 
-def _params_with(params: HillMuscleParams, muscles: Sequence[int], X: np.ndarray
-                 ) -> HillMuscleParams:
+def _params_with(
+    params: HillMuscleParams, muscles: Sequence[int], X: np.ndarray
+) -> HillMuscleParams:
     for k, j in enumerate(muscles):
         params = with_muscle_values(params, j, X[k])
     return params
@@ -526,9 +578,16 @@ class MuscleFitResult:
     at_bounds: tuple[str, ...] = field(default_factory=tuple)
 
 
-def _fit_group(model: MuscleGroupModel, target: np.ndarray, X: np.ndarray, X0: np.ndarray,
-               lo: np.ndarray, hi: np.ndarray, method: str, max_nfev: int
-               ) -> optimize.OptimizeResult:
+def _fit_group(
+    model: MuscleGroupModel,
+    target: np.ndarray,
+    X: np.ndarray,
+    X0: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    method: str,
+    max_nfev: int,
+) -> optimize.OptimizeResult:
     """least_squares on z = X / X0 (scaled parameters). The Jacobian is exact in structure:
     a muscle's torque depends on its own 4 parameters only, so perturbing parameter m of every
     muscle at once gives 4 columns' worth per evaluation (5 evaluations, not 4 m + 1)."""
@@ -556,13 +615,27 @@ def _fit_group(model: MuscleGroupModel, target: np.ndarray, X: np.ndarray, X0: n
         return optimize.least_squares(residual, z0, jac=jacobian, method="lm", **tol)
     # tr_solver "lsmr" (chosen): the "exact" solver's dense SVD of the N x 4m Jacobian is
     # needlessly slow (and erratic on a loaded machine); LSMR needs only products with it.
-    return optimize.least_squares(residual, np.clip(z0, lo, hi), jac=jacobian, method=method,
-                                  bounds=(lo, hi), tr_solver="lsmr", **tol)
+    return optimize.least_squares(
+        residual,
+        np.clip(z0, lo, hi),
+        jac=jacobian,
+        method=method,
+        bounds=(lo, hi),
+        tr_solver="lsmr",
+        **tol,
+    )
 
 
-def _initial_f_max(start: HillMuscleParams, a: np.ndarray, phi: np.ndarray, dphi: np.ndarray,
-                   tau: np.ndarray, geometry: KneeMuscleGeometry, groups: Sequence[str],
-                   bounds: tuple[float, float]) -> HillMuscleParams:
+def _initial_f_max(
+    start: HillMuscleParams,
+    a: np.ndarray,
+    phi: np.ndarray,
+    dphi: np.ndarray,
+    tau: np.ndarray,
+    geometry: KneeMuscleGeometry,
+    groups: Sequence[str],
+    bounds: tuple[float, float],
+) -> HillMuscleParams:
     """Start of the nonlinear fit: eq. (22) is linear in the F_max, so the F_max of the fitted
     groups' muscles are first solved by bounded linear least squares (``lsq_linear``, same
     bounds), the other parameters at their start values."""
@@ -626,8 +699,9 @@ def identify_muscles(
     if f_max_bounds is not None:
         factors["F_max"] = tuple(f_max_bounds)
     lags = _lags(fs / step, settings.orthosis_cutoff, settings)
-    params = _initial_f_max(start, a[tr], phi[tr], dphi[tr], tau[tr], geometry, groups,
-                            factors["F_max"])
+    params = _initial_f_max(
+        start, a[tr], phi[tr], dphi[tr], tau[tr], geometry, groups, factors["F_max"]
+    )
     rel_std = {name: [math.nan] * len(MUSCLE_NAMES) for name in STEP_II_PARAMETERS}
     hit: set[str] = set()
     everything = tuple(range(len(MUSCLE_NAMES)))
@@ -635,14 +709,23 @@ def identify_muscles(
         for group in groups:
             muscles = MUSCLE_GROUPS[group]
             others = tuple(j for j in everything if j not in muscles)
-            target = tau[tr] - muscle_torque_series(a[tr], phi[tr], dphi[tr], params, geometry,
-                                                    others).sum(axis=1)
+            target = tau[tr] - muscle_torque_series(
+                a[tr], phi[tr], dphi[tr], params, geometry, others
+            ).sum(axis=1)
             model = MuscleGroupModel(muscles, phi[tr], dphi[tr], a[tr], params, geometry)
             X0 = parameter_matrix(start, muscles)
             lo = np.tile([factors[n][0] for n in STEP_II_PARAMETERS], len(muscles))
             hi = np.tile([factors[n][1] for n in STEP_II_PARAMETERS], len(muscles))
-            sol = _fit_group(model, target, parameter_matrix(params, muscles), X0, lo, hi,
-                             method, settings.muscle_max_nfev)
+            sol = _fit_group(
+                model,
+                target,
+                parameter_matrix(params, muscles),
+                X0,
+                lo,
+                hi,
+                method,
+                settings.muscle_max_nfev,
+            )
             X = sol.x.reshape(len(muscles), 4) * X0
             params = _params_with(params, muscles, X)
             cov = hac_covariance(sol.jac, sol.fun, lags)
@@ -651,8 +734,10 @@ def identify_muscles(
                 for c, name in enumerate(STEP_II_PARAMETERS):
                     rel_std[name][j] = float(se[4 * k + c])
                     z = sol.x[4 * k + c]
-                    if method != "lm" and (abs(z - lo[4 * k + c]) < 1e-3 * lo[4 * k + c]
-                                           or abs(z - hi[4 * k + c]) < 1e-3 * hi[4 * k + c]):
+                    if method != "lm" and (
+                        abs(z - lo[4 * k + c]) < 1e-3 * lo[4 * k + c]
+                        or abs(z - hi[4 * k + c]) < 1e-3 * hi[4 * k + c]
+                    ):
                         hit.add(f"{name}_{MUSCLE_NAMES[j]}")
                     else:
                         hit.discard(f"{name}_{MUSCLE_NAMES[j]}")
@@ -677,7 +762,12 @@ def identify_muscles(
     )
 
 
-def muscle_torque(params: HillMuscleParams, phi: np.ndarray, dphi: np.ndarray,
-                  activation: np.ndarray, geometry: KneeMuscleGeometry = SEATED) -> np.ndarray:
+def muscle_torque(
+    params: HillMuscleParams,
+    phi: np.ndarray,
+    dphi: np.ndarray,
+    activation: np.ndarray,
+    geometry: KneeMuscleGeometry = SEATED,
+) -> np.ndarray:
     """Total extension torque tau_h = sum_j F_mt_j r_j along a record (N,)."""
     return muscle_torque_series(activation, phi, dphi, params, geometry).sum(axis=1)

@@ -153,8 +153,13 @@ class ChainMpc:
         w = np.array(moves) / self.v_scale
         return (self._Phi @ zd + self._G @ w) / _DEG
 
-    def solve(self, z: tuple[float, float, float], v_lo: float, v_hi: float,
-              ref: tuple[float, float, float, float]) -> MpcSolution:
+    def solve(
+        self,
+        z: tuple[float, float, float],
+        v_lo: float,
+        v_hi: float,
+        ref: tuple[float, float, float, float],
+    ) -> MpcSolution:
         """One receding-horizon step: the v (rad/s^3) to apply now, inside [v_lo, v_hi].
 
         z = (y, y', y'') in rad; ref = (y_d, y_d', y_d'', y_d''') at the current time.
@@ -176,8 +181,8 @@ class ChainMpc:
         bu, bl = self._bu, self._bl
         bu[:Nu] = w_hi
         bl[:Nu] = w_lo
-        bu[Nu + 1: Nu + 1 + Np] = self._ymax - free
-        bl[Nu + 1 + Np:] = self._ymin - free
+        bu[Nu + 1 : Nu + 1 + Np] = self._ymax - free
+        bl[Nu + 1 + Np :] = self._ymin - free
         self._model.update(f=f, bupper=bu, blower=bl, sense=self._sense)
         x, _, exitflag, info = self._model.solve()
         if exitflag >= 1 and np.all(np.isfinite(x)):
@@ -197,5 +202,11 @@ class ChainMpc:
             moves = (min(v_hi, max(v_lo, w0 * self.v_scale)),) * Nu
         self._w_prev = w0
         qp_time = float(info.get("solve_time", float("nan"))) if isinstance(info, dict) else 0.0
-        return MpcSolution(v=moves[0], solve_time=time.perf_counter() - t0,
-                           qp_time=qp_time, exitflag=int(exitflag), slack=slack, moves=moves)
+        return MpcSolution(
+            v=moves[0],
+            solve_time=time.perf_counter() - t0,
+            qp_time=qp_time,
+            exitflag=int(exitflag),
+            slack=slack,
+            moves=moves,
+        )

@@ -21,8 +21,9 @@ from kneecosim.models.parameters import DEFAULT_OBSERVER, ObserverParams
 class KneeMuscleEkf:
     """EKF of [Kc, Fc, phi, phi'] (+ optional bias d) from phi and the applied alpha."""
 
-    def __init__(self, coeffs: SimplifiedCoefficients,
-                 params: ObserverParams = DEFAULT_OBSERVER) -> None:
+    def __init__(
+        self, coeffs: SimplifiedCoefficients, params: ObserverParams = DEFAULT_OBSERVER
+    ) -> None:
         self.c = coeffs
         self.params = params
         self.n = 5 if params.estimate_disturbance else 4

@@ -286,7 +286,10 @@ FES_BIAS_TIME_CONSTANT: float | None = 0.2  # s
 # 6 N at alpha = 0.25). Faster relaxation with the same duty-cycle average (d U_c + (1-d) U_r
 # = u_ch = 10/s) and Fm_full, Km_full rescaled by u_ch/(d U_c) gives a ~25-30 N ripple.
 DEMAR_STRONG_RIPPLE = replace(
-    DemarParams(), U_c=22.0, U_r=6.0, Fm_full=800.0 * 10.0 / (0.25 * 22.0),
+    DemarParams(),
+    U_c=22.0,
+    U_r=6.0,
+    Fm_full=800.0 * 10.0 / (0.25 * 22.0),
     Km_full=1e4 * 10.0 / (0.25 * 22.0),
 )
 

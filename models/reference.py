@@ -20,8 +20,9 @@ def step_reference(t: float, before: float, after: float, t_step: float) -> RefS
     return (after if t >= t_step else before), 0.0, 0.0, 0.0
 
 
-def smooth_reference(t: float, start: float, end: float, t_start: float,
-                     duration: float) -> RefSample:
+def smooth_reference(
+    t: float, start: float, end: float, t_start: float, duration: float
+) -> RefSample:
     """Point-to-point move by the 7th-order polynomial s = 35u^4 - 84u^5 + 70u^6 - 20u^7.
 
     u = (t - t_start)/duration in [0, 1]: velocity, acceleration and jerk are zero at both ends,
@@ -43,8 +44,14 @@ def smooth_reference(t: float, start: float, end: float, t_start: float,
     return (start + d * s, d * ds / duration, d * dds / duration**2, d * ddds / duration**3)
 
 
-def sinusoid_reference(t: float, offset: float, amplitude: float, frequency: float,
-                       phase: float = 0.0, t_start: float = 0.0) -> RefSample:
+def sinusoid_reference(
+    t: float,
+    offset: float,
+    amplitude: float,
+    frequency: float,
+    phase: float = 0.0,
+    t_start: float = 0.0,
+) -> RefSample:
     """y = offset + amplitude sin(2 pi f (t - t_start) + phase) from t_start on; before t_start,
     the value at t_start held (derivatives 0)."""
     w = 2.0 * math.pi * frequency
@@ -52,8 +59,12 @@ def sinusoid_reference(t: float, offset: float, amplitude: float, frequency: flo
         return offset + amplitude * math.sin(phase), 0.0, 0.0, 0.0
     a = w * (t - t_start) + phase
     s, c = math.sin(a), math.cos(a)
-    return (offset + amplitude * s, amplitude * w * c, -amplitude * w * w * s,
-            -amplitude * w * w * w * c)
+    return (
+        offset + amplitude * s,
+        amplitude * w * c,
+        -amplitude * w * w * s,
+        -amplitude * w * w * w * c,
+    )
 
 
 @dataclass(frozen=True)
@@ -80,7 +91,8 @@ class Reference:
     def __post_init__(self) -> None:
         if self.kind not in REFERENCE_KINDS:
             raise ValueError(
-                f"unknown reference kind {self.kind!r}; valid: {', '.join(REFERENCE_KINDS)}")
+                f"unknown reference kind {self.kind!r}; valid: {', '.join(REFERENCE_KINDS)}"
+            )
         if self.kind == "segments":
             starts = [m[0] for m in self.moves]
             if starts != sorted(starts):
@@ -94,8 +106,9 @@ class Reference:
         if k == "smooth":
             return smooth_reference(t, self.initial, self.final, self.t_start, self.duration)
         if k == "sinusoid":
-            return sinusoid_reference(t, self.offset, self.amplitude, self.frequency,
-                                      self.phase, self.t_start)
+            return sinusoid_reference(
+                t, self.offset, self.amplitude, self.frequency, self.phase, self.t_start
+            )
         # segments: the last move that has started; its start value is the previous target
         value = self.initial
         for t0, dur, target in self.moves:

@@ -50,8 +50,9 @@ from kneecosim.models.parameters import (
 
 UCI_CHANNELS = ("RF", "BF", "VM", "ST")
 UCI_RATE = 1000.0  # Hz
-UCI_CREDIT = ("UCI 'EMG dataset in Lower Limb', O. Sanchez and J. Sotelo, CC BY 4.0 "
-              "(archive.ics.uci.edu)")
+UCI_CREDIT = (
+    "UCI 'EMG dataset in Lower Limb', O. Sanchez and J. Sotelo, CC BY 4.0 (archive.ics.uci.edu)"
+)
 _CHANNEL_LINE = re.compile(r"Channel\s+(\d+)\s*:\s*'([^']*)'", re.IGNORECASE)
 _HOLD = re.compile(r"from\s+(\d+(?:\.\d+)?)\s+to\s+(\d+(?:\.\d+)?)\s+samples", re.IGNORECASE)
 
@@ -96,7 +97,8 @@ def read_uci(path: str | Path) -> UciRecording:
         blank = next(i for i, line in enumerate(lines) if not line.strip())
     except StopIteration:
         raise UciFormatError(
-            f"{path}: no blank line after a header: not a UCI lower-limb EMG file") from None
+            f"{path}: no blank line after a header: not a UCI lower-limb EMG file"
+        ) from None
     header = lines[:blank]
     names = {int(m.group(1)): m.group(2).strip() for m in map(_CHANNEL_LINE.search, header) if m}
     if names and sorted(names) != [1, 2, 3, 4, 5]:
@@ -108,18 +110,21 @@ def read_uci(path: str | Path) -> UciRecording:
         if hold:
             angle_rate, fs = float(hold.group(1)), float(hold.group(2))
     rows = []
-    for number, line in enumerate(lines[blank + 1:], start=blank + 2):
+    for number, line in enumerate(lines[blank + 1 :], start=blank + 2):
         if not line.strip():
             continue
         parts = line.replace(",", ".").split()
         if len(parts) != 5:
-            raise UciFormatError(f"{path}:{number}: expected 5 tab-separated columns "
-                                 f"(RF, BF, VM, ST, angle), got {len(parts)}")
+            raise UciFormatError(
+                f"{path}:{number}: expected 5 tab-separated columns "
+                f"(RF, BF, VM, ST, angle), got {len(parts)}"
+            )
         try:
             values = [float(p) for p in parts]
         except ValueError:
-            raise UciFormatError(f"{path}:{number}: non-numeric value in {line.strip()!r}"
-                                 ) from None
+            raise UciFormatError(
+                f"{path}:{number}: non-numeric value in {line.strip()!r}"
+            ) from None
         if not all(math.isfinite(v) for v in values):
             raise UciFormatError(f"{path}:{number}: non-finite value in {line.strip()!r}")
         rows.append(values)
@@ -171,23 +176,35 @@ class EmgTorqueAnalysis:
     rest_angle: float  # lowest seated rest angle (``support_angle``), rad
 
 
-def support_angle(time: np.ndarray, phi: np.ndarray, dphi: np.ndarray,
-                  still_speed: float = math.radians(5.0), min_duration: float = 0.5,
-                  min_flexion: float = math.radians(30.0)) -> float:
+def support_angle(
+    time: np.ndarray,
+    phi: np.ndarray,
+    dphi: np.ndarray,
+    still_speed: float = math.radians(5.0),
+    min_duration: float = 0.5,
+    min_flexion: float = math.radians(30.0),
+) -> float:
     """Lowest angle of the seated rest postures: still (|phi'| < ``still_speed``) for at least
     ``min_duration`` s while flexed beyond ``min_flexion`` (all chosen: the 5Nsen rests last
     0.7-2 s at 55-64 deg). Falls back to the median angle of the first 0.5 s."""
     ranges = ident.find_static_holds(time, dphi, still_speed, min_duration, 0.0)
-    rests = [float(np.median(phi[i0:i1])) for i0, i1 in ranges
-             if np.median(phi[i0:i1]) > min_flexion]
+    rests = [
+        float(np.median(phi[i0:i1])) for i0, i1 in ranges if np.median(phi[i0:i1]) > min_flexion
+    ]
     if rests:
         return min(rests)
     return float(np.median(phi[time < time[0] + 0.5]))
 
 
-def run_estimator(rec: UciRecording, phi: np.ndarray, dphi: np.ndarray,
-                  params: HillMuscleParams, mvc: np.ndarray, rest: np.ndarray,
-                  geometry: KneeMuscleGeometry = SEATED) -> np.ndarray:
+def run_estimator(
+    rec: UciRecording,
+    phi: np.ndarray,
+    dphi: np.ndarray,
+    params: HillMuscleParams,
+    mvc: np.ndarray,
+    rest: np.ndarray,
+    geometry: KneeMuscleGeometry = SEATED,
+) -> np.ndarray:
     """The real-time ``EmgTorqueEstimator`` (UCI channel map) sample by sample: tau_h (N,)."""
     est = EmgTorqueEstimator(params, geometry, UCI_CHANNEL_MAP, mvc=mvc, rest=rest)
     dt = 1.0 / rec.fs
@@ -232,8 +249,9 @@ def analyse_emg_torque(
     t = rec.time
     fc, order = settings.orthosis_cutoff, settings.filter_order
     phi, dphi, ddphi = ident.filtered_kinematics(knee_angle(rec), fs, fc, order)
-    tau_id = ident.inverse_dynamics_torque(phi, dphi, ddphi, knee.J, knee.B, knee.K,
-                                           knee.tau_g, knee.phi_r)
+    tau_id = ident.inverse_dynamics_torque(
+        phi, dphi, ddphi, knee.J, knee.B, knee.K, knee.tau_g, knee.phi_r
+    )
     rest_angle = support_angle(t, phi, dphi)
     supported = phi > rest_angle - support_margin
     edge = settings.filter_edge / fc
@@ -247,8 +265,19 @@ def analyse_emg_torque(
     c_channels = (env - rest) / (mvc - rest)
     c = c_channels[:, list(UCI_CHANNEL_MAP)]
     activation = ident.activation_series(c, fs, start.tau_act, start.tau_deact)
-    fit = ident.identify_muscles(fs, phi, dphi, activation, tau_id, train, test, start,
-                                 geometry, settings=settings, f_max_bounds=f_max_bounds)
+    fit = ident.identify_muscles(
+        fs,
+        phi,
+        dphi,
+        activation,
+        tau_id,
+        train,
+        test,
+        start,
+        geometry,
+        settings=settings,
+        f_max_bounds=f_max_bounds,
+    )
     tau_fit = ident.muscle_torque(fit.params, phi, dphi, activation, geometry)
 
     causal = EmgPipeline(len(UCI_CHANNELS), params=DEFAULT_EMG_FILTER).envelope(rec.emg)
@@ -258,14 +287,34 @@ def analyse_emg_torque(
     tau_est_fit = run_estimator(rec, phi, dphi, fit.params, c_mvc, c_rest, geometry)
 
     metrics = {}
-    for name, model in (("estimator_start", tau_est), ("estimator_fitted", tau_est_fit),
-                        ("offline_fitted", tau_fit)):
+    for name, model in (
+        ("estimator_start", tau_est),
+        ("estimator_fitted", tau_est_fit),
+        ("offline_fitted", tau_fit),
+    ):
         for part, mask in (("train", train), ("test", test)):
             metrics[f"{name}_r2_{part}"] = ident.r_squared(tau_id[mask], model[mask])
             metrics[f"{name}_corr_{part}"] = ident.correlation(tau_id[mask], model[mask])
             metrics[f"{name}_rmse_{part}"] = float(
-                np.sqrt(np.mean((tau_id[mask] - model[mask]) ** 2)))
+                np.sqrt(np.mean((tau_id[mask] - model[mask]) ** 2))
+            )
     metrics["reference_mean_test"] = float(np.mean(tau_id[test]))
     metrics["reference_std_test"] = float(np.std(tau_id[test]))
-    return EmgTorqueAnalysis(t, phi, tau_id, tau_est, tau_est_fit, tau_fit, c_channels,
-                             supported, train, test, knee, fit, metrics, mvc, rest, rest_angle)
+    return EmgTorqueAnalysis(
+        t,
+        phi,
+        tau_id,
+        tau_est,
+        tau_est_fit,
+        tau_fit,
+        c_channels,
+        supported,
+        train,
+        test,
+        knee,
+        fit,
+        metrics,
+        mvc,
+        rest,
+        rest_angle,
+    )

@@ -78,8 +78,13 @@ def passive(t_start: float, t_end: float) -> IntentionWindow:
     return IntentionWindow("passive", t_start, t_end)
 
 
-def contribute(t_start: float, t_end: float, share: float | None = None,
-               peak_torque: float | None = None, ramp: float = 0.25) -> IntentionWindow:
+def contribute(
+    t_start: float,
+    t_end: float,
+    share: float | None = None,
+    peak_torque: float | None = None,
+    ramp: float = 0.25,
+) -> IntentionWindow:
     if (share is None) == (peak_torque is None):
         raise ValueError("give exactly one of share, peak_torque")
     return IntentionWindow("contribute", t_start, t_end, share, peak_torque, ramp=ramp)
@@ -154,8 +159,9 @@ class SimulatedWearer:
         self._sos = signal.butter(2, band_hz, "bandpass", fs=self.fs, output="sos")
         impulse = signal.sosfilt(self._sos, np.r_[1.0, np.zeros(8191)])
         self._carrier_gain = 1.0 / float(np.sqrt(np.sum(impulse**2)))
-        self._rows = [[(j, float(wj)) for j, wj in enumerate(row) if wj != 0.0]
-                      for row in self._weights]
+        self._rows = [
+            [(j, float(wj)) for j, wj in enumerate(row) if wj != 0.0] for row in self._weights
+        ]
         self._hill = hill.ScalarHill(params, geometry)
         self.schedule = tuple(self._resolve(win) for win in schedule)
         self.reset()
@@ -166,8 +172,9 @@ class SimulatedWearer:
             return win
         ts = np.arange(win.t_start, win.t_end, 0.01)
         peak = max(abs(needed_torque(self.knee, *self.trajectory(float(t)))) for t in ts)
-        return IntentionWindow("contribute", win.t_start, win.t_end,
-                               share=win.peak_torque / peak, ramp=win.ramp)
+        return IntentionWindow(
+            "contribute", win.t_start, win.t_end, share=win.peak_torque / peak, ramp=win.ramp
+        )
 
     # ---------------------------------------------------------------- state
     def reset(self) -> None:
@@ -184,16 +191,18 @@ class SimulatedWearer:
         self.intended_last = 0.0
 
     def get_state(self) -> dict[str, Any]:
-        return copy.deepcopy({
-            "activation": self.activation,
-            "rng": self._rng.bit_generator.state,
-            "zi": self._zi,
-            "carrier": self._carrier,
-            "white": self._white,
-            "pos": self._pos,
-            "excitation_last": self.excitation_last,
-            "intended_last": self.intended_last,
-        })
+        return copy.deepcopy(
+            {
+                "activation": self.activation,
+                "rng": self._rng.bit_generator.state,
+                "zi": self._zi,
+                "carrier": self._carrier,
+                "white": self._white,
+                "pos": self._pos,
+                "excitation_last": self.excitation_last,
+                "intended_last": self.intended_last,
+            }
+        )
 
     def set_state(self, state: dict[str, Any]) -> None:
         state = copy.deepcopy(state)
@@ -270,8 +279,9 @@ class SimulatedWearer:
         return self.emg_rms_mv * u_ch * carrier * self._carrier_gain + self.sensor_noise_mv * white
 
     # ---------------------------------------------------------------- step
-    def step(self, t: float, dt: float, phi: float, dphi: float
-             ) -> tuple[float, float, list[float]]:
+    def step(
+        self, t: float, dt: float, phi: float, dphi: float
+    ) -> tuple[float, float, list[float]]:
         """(true muscle torque tau_h, its damping part tau_hd, raw EMG per channel in mV) at t,
         then advance the activation by dt with the excitation chosen at t."""
         unit, tau_hd = self._hill.terms(phi, dphi)

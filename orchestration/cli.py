@@ -25,7 +25,11 @@ from kneecosim.orchestration.scenario import (
 
 #: Modules under kneecosim.orchestration that add sub-commands with ``register(subparsers)``.
 COMMAND_MODULES: list[str] = [
-    "sweep", "ssp", "doctor", "kneecosim.tools.geometry", "kneecosim.tools.report",
+    "sweep",
+    "ssp",
+    "doctor",
+    "kneecosim.tools.geometry",
+    "kneecosim.tools.report",
     "kneecosim.tools.identify",
 ]
 
@@ -126,8 +130,9 @@ def load_params_file(path: Path, scenario) -> dict[str, Any]:
         elif isinstance(value, (bool, int, float, str)):
             flat[key] = value
         else:
-            raise UsageError(f"--params {path}: {key}: a start value must be a number, "
-                             "boolean or string")
+            raise UsageError(
+                f"--params {path}: {key}: a start value must be a number, boolean or string"
+            )
     for key in flat:
         instance = key.split(".", 1)[0]
         if "." not in key or instance not in scenario.components:
@@ -172,8 +177,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     apply_stop_time(scenario, args.stop_time)
     for params_file in args.params or []:  # like the scenario file's own values: later
         # files, then a case's set, then --set win
-        apply_overrides(scenario, load_params_file(Path(params_file), scenario),
-                        where=f"--params {params_file}")
+        apply_overrides(
+            scenario, load_params_file(Path(params_file), scenario), where=f"--params {params_file}"
+        )
     overrides = parse_overrides(args.set or [])
     out = Path(args.out) if args.out else Path("runs") / scenario.name
     make_output_folder(out)

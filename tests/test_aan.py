@@ -48,8 +48,9 @@ def test_lambda_follows_eq11_exactly() -> None:
     assert aan_lambda(0.0, 0.0, 0.0) == 40.0
 
 
-def _closed_loop_s(tau_wearer, duration: float = 0.25, dt: float = 1e-4, gains=G,
-                   controller_cls=AanController):
+def _closed_loop_s(
+    tau_wearer, duration: float = 0.25, dt: float = 1e-4, gains=G, controller_cls=AanController
+):
     """Exact plant model, wearer torque known to the controller, torque limit out of reach;
     returns t, s(t), max|tau_e|."""
     ctrl = controller_cls(gains=gains, tau_max=1e6)
@@ -58,8 +59,11 @@ def _closed_loop_s(tau_wearer, duration: float = 0.25, dt: float = 1e-4, gains=G
     ts, ss, tau_peak = [], [], 0.0
     for k in range(int(duration / dt)):
         t = k * dt
-        phi_d, dphi_d, ddphi_d = mid + amp * math.cos(w * t), -amp * w * math.sin(w * t), (
-            -amp * w * w * math.cos(w * t))
+        phi_d, dphi_d, ddphi_d = (
+            mid + amp * math.cos(w * t),
+            -amp * w * math.sin(w * t),
+            (-amp * w * w * math.cos(w * t)),
+        )
         tau_h = tau_wearer(t)
         tau_e, lam, s, fault = ctrl.update(t, dt, phi, dphi, phi_d, dphi_d, ddphi_d, tau_h, 0.0)
         assert not fault
@@ -100,8 +104,9 @@ def test_without_lambda_dot_the_identity_breaks() -> None:
 
     class NoLambdaDot(AanController):
         def update(self, t, dt, phi, dphi, phi_d, dphi_d, ddphi_d, tau_h, tau_hd):
-            tau_e, lam, s, fault = super().update(t, dt, phi, dphi, phi_d, dphi_d, ddphi_d,
-                                                  tau_h, tau_hd)
+            tau_e, lam, s, fault = super().update(
+                t, dt, phi, dphi, phi_d, dphi_d, ddphi_d, tau_h, tau_hd
+            )
             e, de = -(phi - phi_d), -(dphi - dphi_d)
             dlam = G.lambda0 * G.K1 * math.copysign(1.0, e) * de / (1 + abs(tau_h - tau_hd))
             return tau_e + self.knee.J * dlam * e, lam, s, fault

@@ -95,15 +95,19 @@ def test_wearer_produces_the_intended_torque() -> None:
     """Static agonist-only mapping: at steady state (isometric) the true active torque equals
     the intention, for extension and flexion, and a share of the trajectory's need."""
     phi = math.radians(50.0)
-    wearer = SimulatedWearer([resist(0.0, 1.0, 12.0), resist(1.0, 2.0, -6.0)],
-                             lambda t: (phi, 0.0, 0.0), params=AAN_LITERATURE)
+    wearer = SimulatedWearer(
+        [resist(0.0, 1.0, 12.0), resist(1.0, 2.0, -6.0)],
+        lambda t: (phi, 0.0, 0.0),
+        params=AAN_LITERATURE,
+    )
     torques = [wearer.step(k * 1e-3, 1e-3, phi, 0.0)[0] for k in range(2000)]
     assert np.mean(torques[600:700]) == pytest.approx(12.0, rel=1e-3)
     assert np.mean(torques[1600:1700]) == pytest.approx(-6.0, rel=1e-3)
     traj = SinusoidTrajectory()
     share = contribute(0.0, 5.0, share=0.5)
     assert SimulatedWearer([share], traj).intended_torque(2.0) == pytest.approx(
-        0.5 * needed_torque(SimulatedWearer([], traj).knee, *traj(2.0)))
+        0.5 * needed_torque(SimulatedWearer([], traj).knee, *traj(2.0))
+    )
     peak = SimulatedWearer([contribute(0.0, 5.0, peak_torque=9.5, ramp=0.0)], traj)
     need = [peak.intended_torque(t) for t in np.arange(0.0, 5.0, 0.01)]
     assert max(need) == pytest.approx(9.5, rel=1e-9)
@@ -120,4 +124,5 @@ def test_wearer_state_round_trip_including_rng() -> None:
     again = [wearer.step(k * 1e-3, 1e-3, 0.7, 0.1) for k in range(1500, 2500)]
     assert first == again
     assert SimulatedWearer([], traj, seed=11).step(0, 1e-3, 0.7, 0.0) == SimulatedWearer(
-        [], traj, seed=11).step(0, 1e-3, 0.7, 0.0)
+        [], traj, seed=11
+    ).step(0, 1e-3, 0.7, 0.0)

@@ -35,11 +35,16 @@ def test_assistance_falls_when_the_wearer_works_and_the_estimate_follows(resolve
 def test_lambda_follows_eq_11_at_every_sample(resist):
     _, data = resist
     # eq. (11) on the recorded error and estimated torques; |e| is the same in theta and phi
-    expected = [aan_lambda(e, th, thd, DEFAULT_AAN_GAINS) for e, th, thd in
-                zip(data["orthosis.error"], data["estimator.tau_h"], data["estimator.tau_hd"])]
+    expected = [
+        aan_lambda(e, th, thd, DEFAULT_AAN_GAINS)
+        for e, th, thd in zip(
+            data["orthosis.error"], data["estimator.tau_h"], data["estimator.tau_hd"]
+        )
+    ]
     # the controller's output at row k was computed from the inputs recorded at row k
-    np.testing.assert_allclose(data["orthosis.lam"][1:], np.array(expected)[1:], rtol=1e-9,
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        data["orthosis.lam"][1:], np.array(expected)[1:], rtol=1e-9, atol=1e-9
+    )
 
 
 def test_resistance_lowers_lambda_and_the_trajectory_is_regained(resist):
@@ -64,12 +69,15 @@ def test_estimator_fmu_takes_identified_muscle_parameters(resolve):
     doubled = {f"F_max_{m}": 2 * f for m, f in zip(MUSCLE_NAMES, AAN_IDENTIFIED.F_max)}
 
     def tau_h(parameters):
-        scenario = scenario_from_dict({
-            "simulation": {"stop_time": 0.5, "step": 0.001},
-            "components": {"estimator": {"fmu": "EmgTorqueEstimator",
-                                         "parameters": parameters}},
-            "record": ["estimator.tau_h"],
-        })
+        scenario = scenario_from_dict(
+            {
+                "simulation": {"stop_time": 0.5, "step": 0.001},
+                "components": {
+                    "estimator": {"fmu": "EmgTorqueEstimator", "parameters": parameters}
+                },
+                "record": ["estimator.tau_h"],
+            }
+        )
         summary, data = run_single(scenario, None, resolve)
         assert summary["status"] == "ok", summary["message"]
         return data["estimator.tau_h"]

@@ -29,20 +29,31 @@ def _loop(h: float, algorithm: str) -> dict:
     return {
         "simulation": {"stop_time": STOP, "step": h, "algorithm": algorithm},
         "components": {
-            "muscle": {"fmu": "DemarQuadriceps",
-                       "parameters": {"model": "simplified", "pulse_width": pw}},
+            "muscle": {
+                "fmu": "DemarQuadriceps",
+                "parameters": {"model": "simplified", "pulse_width": pw},
+            },
             "knee": {"fmu": "KneeJoint", "parameters": {"max_substep": min(h, 1e-3)}},
         },
-        "connections": ["knee.phi -> muscle.phi", "knee.dphi -> muscle.dphi",
-                        "muscle.torque -> knee.tau_muscle"],
+        "connections": [
+            "knee.phi -> muscle.phi",
+            "knee.dphi -> muscle.dphi",
+            "muscle.torque -> knee.tau_muscle",
+        ],
         "record": ["knee.phi"],
     }
 
 
 def _monolithic_phi(t_eval: np.ndarray) -> np.ndarray:
     c = SimplifiedCoefficients.from_params(FES_HEALTHY)
-    sol = solve_ivp(lambda t, x: simplified_rhs(x, ALPHA, c), (0.0, STOP + 1e-6),
-                    [0.0, 0.0, math.pi / 2, 0.0], t_eval=t_eval, rtol=1e-10, atol=1e-12)
+    sol = solve_ivp(
+        lambda t, x: simplified_rhs(x, ALPHA, c),
+        (0.0, STOP + 1e-6),
+        [0.0, 0.0, math.pi / 2, 0.0],
+        t_eval=t_eval,
+        rtol=1e-10,
+        atol=1e-12,
+    )
     return sol.y[2]
 
 

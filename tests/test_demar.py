@@ -213,7 +213,7 @@ def test_full_vs_simplified_open_loop_fig4():
     assert np.sqrt(np.mean(rel**2)) < 0.07
     assert np.max(np.abs(rel)) < 0.12
     # the full model ripples at the pulse rate on top of the simplified one
-    ripple = [np.ptp(Ff[i * 40:(i + 1) * 40] - Fs[i * 40:(i + 1) * 40]) for i in range(1, 50)]
+    ripple = [np.ptp(Ff[i * 40 : (i + 1) * 40] - Fs[i * 40 : (i + 1) * 40]) for i in range(1, 50)]
     assert min(ripple) > 2.0
     # knee angles: a few degrees (the lightly damped swing drifts in phase, so the gap grows)
     assert np.max(np.abs(Pf[:1000] - Ps[:1000])) < 4.0
@@ -276,8 +276,15 @@ def test_state_roundtrip_bit_identical(model):
 def test_finite_for_any_input(model):
     m = DemarMuscle(model)
     nan, inf = float("nan"), float("inf")
-    bad = [(nan, 1.0, 0.0), (inf, 1.0, 0.0), (-inf, nan, nan), (1.0, inf, -inf),
-           (3e-4, 1e6, 1e6), (3e-4, -1e6, -1e6), (5e-4, 0.5, 80.0)]
+    bad = [
+        (nan, 1.0, 0.0),
+        (inf, 1.0, 0.0),
+        (-inf, nan, nan),
+        (1.0, inf, -inf),
+        (3e-4, 1e6, 1e6),
+        (3e-4, -1e6, -1e6),
+        (5e-4, 0.5, 80.0),
+    ]
     for k in range(2000):
         pw, phi, dphi = bad[k % len(bad)]
         m.step(k * 1e-3, 1e-3, pw, phi, dphi)

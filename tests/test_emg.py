@@ -78,8 +78,9 @@ def test_streaming_sample_block_and_state_are_consistent() -> None:
     saved = single.get_state()
     tail = single.process(x[1000:])
     single.set_state(saved)
-    np.testing.assert_allclose(np.array([single.process_sample(r) for r in x[1000:].tolist()]),
-                               tail, atol=1e-13)
+    np.testing.assert_allclose(
+        np.array([single.process_sample(r) for r in x[1000:].tolist()]), tail, atol=1e-13
+    )
     np.testing.assert_allclose(block.process(x[1000:]), tail, atol=1e-13)
     assert np.all((c_block >= 0.0) & (c_block <= 1.0))
 
@@ -98,16 +99,16 @@ def test_mvc_normalisation_gives_one_at_mvc() -> None:
     rest, mvc = calibrate_levels(wearer.record(0.0, 3.0), wearer.record(1.0, 3.0, seed=7))
     raw = wearer.record(1.0, 6.0, seed=9)
     env = EmgPipeline(4).envelope(raw)
-    np.testing.assert_allclose(np.mean((env[2000:] - rest) / (mvc - rest), axis=0), 1.0,
-                               atol=0.02)
+    np.testing.assert_allclose(np.mean((env[2000:] - rest) / (mvc - rest), axis=0), 1.0, atol=0.02)
     c = EmgPipeline(4, mvc=mvc, rest=rest).process(raw)
     assert c.max() == 1.0 and np.mean(c[2000:]) > 0.95  # ripple above MVC is clipped
     c_rest = EmgPipeline(4, mvc=mvc, rest=rest).process(wearer.record(0.0, 6.0, seed=9))
     assert np.mean(c_rest[2000:]) < 0.01
 
 
-@pytest.mark.parametrize("channels,channel_map", [(None, AAN_CHANNEL_MAP),
-                                                  (UCI_EMG_CHANNELS, UCI_CHANNEL_MAP)])
+@pytest.mark.parametrize(
+    "channels,channel_map", [(None, AAN_CHANNEL_MAP), (UCI_EMG_CHANNELS, UCI_CHANNEL_MAP)]
+)
 def test_estimator_recovers_wearer_torque_with_same_muscles(channels, channel_map) -> None:
     """Same Hill parameters and geometry as the wearer: a held +/-15 N m effort (isometric at
     60 deg) is recovered from EMG within 7 % (measured 2-5 % low: envelope ripple through the
@@ -115,8 +116,7 @@ def test_estimator_recovers_wearer_torque_with_same_muscles(channels, channel_ma
     phi = math.radians(60.0)
     schedule = [resist(0.0, 4.0, 15.0, ramp=0.2), resist(4.0, 8.0, -15.0, ramp=0.2)]
     kwargs = {"channels": channels} if channels else {}
-    wearer = SimulatedWearer(schedule, lambda t: (phi, 0.0, 0.0), params=AAN_LITERATURE,
-                             **kwargs)
+    wearer = SimulatedWearer(schedule, lambda t: (phi, 0.0, 0.0), params=AAN_LITERATURE, **kwargs)
     rest, mvc = calibrate_levels(wearer.record(0.0, 3.0), wearer.record(1.0, 3.0, seed=5))
     est = EmgTorqueEstimator(AAN_LITERATURE, channel_map=channel_map, mvc=mvc, rest=rest)
     dt = 1e-3

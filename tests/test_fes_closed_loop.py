@@ -115,7 +115,8 @@ def test_disturbance_pole_placement_recovers(runs):
 MISMATCH = {
     "mass+20%": dict(tau_g=FES_HEALTHY.tau_g * 1.2),
     "mass-20%": dict(tau_g=FES_HEALTHY.tau_g * 0.8),
-    "lc+20%": "lc+", "lc-20%": "lc-",
+    "lc+20%": "lc+",
+    "lc-20%": "lc-",
     "J+20%": dict(J=FES_HEALTHY.J * 1.2),
     "J-20%": dict(J=FES_HEALTHY.J * 0.8),
     "B+20%": dict(B=FES_HEALTHY.B * 1.2),
@@ -136,8 +137,9 @@ def _plant(case):
 @pytest.mark.parametrize("case", list(MISMATCH))
 def test_parameter_mismatch_fig16(case, use_observer):
     """Plant 20 % off the controller's model (shank mass, centre of gravity, J, B)."""
-    r = simulate_fes(mode="mpc", use_observer=use_observer, plant_knee=_plant(case),
-                     controller_knee=FES_HEALTHY)
+    r = simulate_fes(
+        mode="mpc", use_observer=use_observer, plant_knee=_plant(case), controller_knee=FES_HEALTHY
+    )
     _check_bounds(r)
     assert np.all(np.abs(_deg(r)[r["t"] >= 8.0] - TARGET) < 2.0)
 
@@ -176,8 +178,9 @@ def test_sinusoid_and_step_references():
 
 
 def test_sinusoid_tracking_within_bounds_fig17():
-    ref = Reference(kind="sinusoid", offset=math.radians(50.0), amplitude=math.radians(40.0),
-                    frequency=0.25)
+    ref = Reference(
+        kind="sinusoid", offset=math.radians(50.0), amplitude=math.radians(40.0), frequency=0.25
+    )
     r = simulate_fes(mode="mpc", reference=ref, duration=8.0)
     _check_bounds(r)
     err = (_deg(r) - np.degrees(r["phi_ref"]))[r["t"] >= 2.0]

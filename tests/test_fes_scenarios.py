@@ -63,8 +63,9 @@ def test_disturbance_is_rejected_and_pp_input_reacts_more(resolve):
 
 
 def test_mismatch_every_case_ends_within_two_degrees(resolve, tmp_path):
-    summary = run_scenario(load_scenario(SCENARIOS / "fes_mismatch.toml"), tmp_path, resolve,
-                           figure=False)
+    summary = run_scenario(
+        load_scenario(SCENARIOS / "fes_mismatch.toml"), tmp_path, resolve, figure=False
+    )
     assert summary["status"] == "ok", summary["message"]
     bad = {c["case"]: failed_criteria(c) for c in summary["cases"] if failed_criteria(c)}
     assert not bad, bad
@@ -95,7 +96,8 @@ def _ripple(force: np.ndarray, period: int = 40) -> np.ndarray:
 def test_tracking_and_initial_offset(resolve, tmp_path):
     summary, _ = run_named("fes_tracking", resolve)
     assert not failed_criteria(summary), failed_criteria(summary)
-    offset = run_scenario(load_scenario(SCENARIOS / "fes_initial_offset.toml"), tmp_path,
-                          resolve, figure=False)
+    offset = run_scenario(
+        load_scenario(SCENARIOS / "fes_initial_offset.toml"), tmp_path, resolve, figure=False
+    )
     bad = {c["case"]: failed_criteria(c) for c in offset["cases"] if failed_criteria(c)}
     assert not bad, bad

@@ -30,8 +30,12 @@ TABLE_R_MM = {
     "BL": (-26.1, -34.5, -31.3, -18.8),
     "BS": (-20.4, -32.1, -33.1, -23.6),
 }
-OSIM = Path(__file__).resolve().parents[2] / "shared" / "data" / "opensim" / (
-    "gait2392_thelen2003muscle.osim"
+OSIM = (
+    Path(__file__).resolve().parents[2]
+    / "shared"
+    / "data"
+    / "opensim"
+    / ("gait2392_thelen2003muscle.osim")
 )
 
 
@@ -150,5 +154,6 @@ def test_refit_reproduces_models_md_table(opensim_samples) -> None:
     err_joint = np.abs(moment_arms(np.radians(ANGLES_DEG), joint) - opensim_samples[1]).max()
     err_plain = np.abs(moment_arms(np.radians(ANGLES_DEG), seated) - opensim_samples[1]).max()
     assert err_joint < err_plain
-    assert np.abs(muscle_tendon_lengths(phi, joint) - muscle_tendon_lengths(phi, seated)).max(
-    ) < 1e-3
+    assert (
+        np.abs(muscle_tendon_lengths(phi, joint) - muscle_tendon_lengths(phi, seated)).max() < 1e-3
+    )

@@ -8,14 +8,23 @@ import pytest
 
 from kneecosim.orchestration.cli import main
 
-OSIM = Path(__file__).resolve().parents[2] / "shared" / "data" / "opensim" / (
-    "gait2392_thelen2003muscle.osim"
+OSIM = (
+    Path(__file__).resolve().parents[2]
+    / "shared"
+    / "data"
+    / "opensim"
+    / ("gait2392_thelen2003muscle.osim")
 )
 # MODELS.md 4a (seated, hip flexed 90 deg): c0 and c1 of each muscle's quartic l_mt(phi).
 TABLE = {
-    "RF": (0.334656, 0.0457067), "VL": (0.199902, 0.0444171), "VM": (0.17216, 0.045912),
-    "VI": (0.182168, 0.0444796), "SM": (0.494475, -0.0323332), "ST": (0.562421, -0.0365308),
-    "BL": (0.510986, -0.0268076), "BS": (0.246341, -0.0219616),
+    "RF": (0.334656, 0.0457067),
+    "VL": (0.199902, 0.0444171),
+    "VM": (0.17216, 0.045912),
+    "VI": (0.182168, 0.0444796),
+    "SM": (0.494475, -0.0323332),
+    "ST": (0.562421, -0.0365308),
+    "BL": (0.510986, -0.0268076),
+    "BS": (0.246341, -0.0219616),
 }
 
 
@@ -25,8 +34,11 @@ def test_refit_reproduces_the_models_table(tmp_path, capsys):
         pytest.skip("../shared/data/opensim is not present")
     out = tmp_path / "table.md"
     assert main(["geometry", "--osim", str(OSIM), "--out", str(out)]) == 0
-    rows = {line.split("|")[1].split()[0]: line.split("|")[2:4]
-            for line in out.read_text().splitlines() if line.startswith("| ") and "`" in line}
+    rows = {
+        line.split("|")[1].split()[0]: line.split("|")[2:4]
+        for line in out.read_text().splitlines()
+        if line.startswith("| ") and "`" in line
+    }
     assert set(rows) == set(TABLE)
     for name, (c0, c1) in TABLE.items():
         assert float(rows[name][0]) == pytest.approx(c0, abs=2e-4), name

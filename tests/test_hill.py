@@ -14,8 +14,9 @@ from kneecosim.models.parameters import AAN_IDENTIFIED, AAN_LITERATURE
 
 def test_force_length_eq6_points() -> None:
     # exp(-(lbar - 1)^2 / 0.45): 1 at the optimum, exp(-0.25/0.45) = 0.573753 at +-0.5.
-    np.testing.assert_allclose(hill.force_length([1.0, 0.5, 1.5, 0.0]),
-                               [1.0, 0.573753, 0.573753, 0.108368], rtol=1e-5)
+    np.testing.assert_allclose(
+        hill.force_length([1.0, 0.5, 1.5, 0.0]), [1.0, 0.573753, 0.573753, 0.108368], rtol=1e-5
+    )
 
 
 def test_force_velocity_eq7_points_and_continuity() -> None:
@@ -153,6 +154,9 @@ def test_scalar_kernel_matches_vectorised_equations() -> None:
             got = kernel.torques(a.tolist(), phi, dphi)
             np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
             c = rng.uniform(0.0, 1.0, 8)
-            np.testing.assert_allclose(kernel.activation_step(a.tolist(), c.tolist(), 1e-3),
-                                       hill.activation_step(a, c, 1e-3), rtol=1e-14)
+            np.testing.assert_allclose(
+                kernel.activation_step(a.tolist(), c.tolist(), 1e-3),
+                hill.activation_step(a, c, 1e-3),
+                rtol=1e-14,
+            )
         assert kernel.terms(math.nan, 0.0) == ([0.0] * 8, 0.0)

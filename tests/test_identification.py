@@ -66,7 +66,8 @@ def test_shank_foot_pendulum_is_a_rigid_body_heavier_and_longer_than_the_shank()
         assert both.J > shank.J
     # [FES] Table 3's healthy l_c = 0.1946 m is De Leva's shank CoM for a 1.75 m man
     assert shank_foot_inertia(77.0, 1.75, include_foot=False).com_distance == pytest.approx(
-        0.1946, abs=5e-4)
+        0.1946, abs=5e-4
+    )
     with pytest.raises(ValueError):
         shank_foot_inertia(75.0, 1.75, "other")
 
@@ -75,14 +76,31 @@ def test_shank_foot_pendulum_is_a_rigid_body_heavier_and_longer_than_the_shank()
 def _pendulum_run(resolve, knee: KneeParams, duration: float = 21.0) -> tuple[np.ndarray, ...]:
     """A free release from 45 deg through the KneeJoint FMU (real master), recorded at 100 Hz.
     The flexion stop is moved to 150 deg: the lightly damped swing passes 120 deg."""
-    scenario = scenario_from_dict({
-        "simulation": {"name": "pendulum", "stop_time": duration, "step": 0.001,
-                       "output_interval": 0.01},
-        "components": {"knee": {"fmu": "KneeJoint", "parameters": {
-            "J": knee.J, "tau_g": knee.tau_g, "B": knee.B, "K": knee.K, "phi_r": knee.phi_r,
-            "phi0": math.radians(45.0), "phi_stop_high": math.radians(150.0)}}},
-        "record": ["knee.phi"],
-    })
+    scenario = scenario_from_dict(
+        {
+            "simulation": {
+                "name": "pendulum",
+                "stop_time": duration,
+                "step": 0.001,
+                "output_interval": 0.01,
+            },
+            "components": {
+                "knee": {
+                    "fmu": "KneeJoint",
+                    "parameters": {
+                        "J": knee.J,
+                        "tau_g": knee.tau_g,
+                        "B": knee.B,
+                        "K": knee.K,
+                        "phi_r": knee.phi_r,
+                        "phi0": math.radians(45.0),
+                        "phi_stop_high": math.radians(150.0),
+                    },
+                }
+            },
+            "record": ["knee.phi"],
+        }
+    )
     summary, data = run_single(scenario, None, resolve)
     assert summary["status"] == "ok", summary["message"]
     assert np.max(data["knee.phi"]) < math.radians(150.0)  # never touched the stop
@@ -130,8 +148,10 @@ def test_derivatives_are_exact_for_a_sampled_sinusoid():
 # ------------------------------------------------------------------ [AAN] step I
 def test_step_i_protocol_holds_every_15_degrees_then_a_chirp_over_0_01_to_0_3_hz():
     p = ident.StepIProtocol()
-    holds = [math.degrees(p(k * (p.hold_duration + p.move_duration) + 1.0)[0])
-             for k in range(len(p.hold_angles_deg))]
+    holds = [
+        math.degrees(p(k * (p.hold_duration + p.move_duration) + 1.0)[0])
+        for k in range(len(p.hold_angles_deg))
+    ]
     np.testing.assert_allclose(holds, [80.0, 65.0, 50.0, 35.0, 20.0, 5.0])
     assert np.all(np.diff(holds) == -15.0)
     # instantaneous frequency psi' / 2 pi at the start and end of the chirp
@@ -214,13 +234,25 @@ def wearer_record():
     [AAN]'s 4 EMG channels at 1 kHz, torque noise 0.3 N m, angle noise 0.05 deg."""
     traj = SinusoidTrajectory(period=4.0)
     schedule = []
-    for k, (share, flex, ext) in enumerate([(0.9, -15, 25), (0.5, -25, 40), (0.7, -8, 15),
-                                            (0.3, -20, 30), (0.8, -12, 20), (0.6, -30, 35)]):
+    for k, (share, flex, ext) in enumerate(
+        [
+            (0.9, -15, 25),
+            (0.5, -25, 40),
+            (0.7, -8, 15),
+            (0.3, -20, 30),
+            (0.8, -12, 20),
+            (0.6, -30, 35),
+        ]
+    ):
         t0 = 10.0 * k
-        schedule += [contribute(t0, t0 + 4.0, share=share), resist(t0 + 4.5, t0 + 7.0, flex),
-                     resist(t0 + 7.3, t0 + 9.7, ext)]
-    wearer = SimulatedWearer(schedule, traj, AAN_SUBJECT, AAN_LITERATURE,
-                             channels=AAN_EMG_CHANNELS, seed=3)
+        schedule += [
+            contribute(t0, t0 + 4.0, share=share),
+            resist(t0 + 4.5, t0 + 7.0, flex),
+            resist(t0 + 7.3, t0 + 9.7, ext),
+        ]
+    wearer = SimulatedWearer(
+        schedule, traj, AAN_SUBJECT, AAN_LITERATURE, channels=AAN_EMG_CHANNELS, seed=3
+    )
     dt, n = 0.001, 60000
     emg, tau, phi, dphi = np.empty((n, 4)), np.empty(n), np.empty(n), np.empty(n)
     for k in range(n):
@@ -229,8 +261,13 @@ def wearer_record():
         emg[k], phi[k], dphi[k] = e, p, dp
     mvc = envelope_offline(wearer.record(1.0, 4.0))[1000:3000].mean(axis=0)  # MVC trial
     rng = np.random.default_rng(0)
-    return (np.arange(n) * dt, phi + rng.normal(0.0, math.radians(0.05), n),
-            tau + rng.normal(0.0, 0.3, n), emg, mvc)
+    return (
+        np.arange(n) * dt,
+        phi + rng.normal(0.0, math.radians(0.05), n),
+        tau + rng.normal(0.0, 0.3, n),
+        emg,
+        mvc,
+    )
 
 
 def test_step_ii_fit_predicts_held_out_torque(wearer_record):
@@ -258,19 +295,34 @@ def test_step_ii_fit_predicts_held_out_torque(wearer_record):
 # ------------------------------------------------------------------ command lines
 def _write_csv(path: Path, header: str, columns: list[np.ndarray]) -> Path:
     data = np.column_stack(columns)
-    path.write_text(header + "\n" + "\n".join(",".join(f"{v:.9g}" for v in row)
-                                              for row in data) + "\n")
+    path.write_text(
+        header + "\n" + "\n".join(",".join(f"{v:.9g}" for v in row) for row in data) + "\n"
+    )
     return path
 
 
-def test_identify_pendulum_command_writes_a_loadable_parameter_file(de_leva_swing, tmp_path,
-                                                                     capsys):
+def test_identify_pendulum_command_writes_a_loadable_parameter_file(
+    de_leva_swing, tmp_path, capsys
+):
     knee, t, phi = de_leva_swing
-    data = _write_csv(tmp_path / "swing.csv", "# free swing\ntime,phi_deg",
-                      [t, np.degrees(phi)])
+    data = _write_csv(tmp_path / "swing.csv", "# free swing\ntime,phi_deg", [t, np.degrees(phi)])
     out = tmp_path / "knee.toml"
-    assert main(["identify", "pendulum", str(data), "--mass", "75", "--height", "1.75",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "identify",
+                "pendulum",
+                str(data),
+                "--mass",
+                "75",
+                "--height",
+                "1.75",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     assert "knee.B" in printed and "+-" in printed
     values = tomllib.loads(out.read_text())
@@ -285,8 +337,22 @@ def test_identify_orthosis_command(orthosis_run, tmp_path, capsys):
     k = slice(None, None, 5)  # 200 Hz is plenty for a 3 Hz filter
     data = _write_csv(tmp_path / "chirp.csv", "time,phi,tau_e", [t[k], phi[k], tau_e[k]])
     out = tmp_path / "orthosis.toml"
-    assert main(["identify", "orthosis", str(data), "--out", str(out), "--instance", "knee",
-                 "--instance", "orthosis"]) == 0
+    assert (
+        main(
+            [
+                "identify",
+                "orthosis",
+                str(data),
+                "--out",
+                str(out),
+                "--instance",
+                "knee",
+                "--instance",
+                "orthosis",
+            ]
+        )
+        == 0
+    )
     values = tomllib.loads(out.read_text())
     for inst in ("knee", "orthosis"):
         assert _rel(values[f"{inst}.J"], 0.7) < TOL and _rel(values[f"{inst}.K"], 4.0) < TOL
@@ -299,11 +365,26 @@ def test_identify_muscles_command_on_normalised_emg(wearer_record, tmp_path, cap
     t, phi, tau, emg, mvc = wearer_record
     c = envelope_offline(emg, mvc=mvc)
     k = slice(None, 36000, 5)  # 36 s at 200 Hz
-    data = _write_csv(tmp_path / "emg.csv", "time,phi,tau_h,c_1,c_2,c_3,c_4",
-                      [t[k], phi[k], tau[k], *c[k].T])
+    data = _write_csv(
+        tmp_path / "emg.csv", "time,phi,tau_h,c_1,c_2,c_3,c_4", [t[k], phi[k], tau[k], *c[k].T]
+    )
     out = tmp_path / "muscles.toml"
-    assert main(["identify", "muscles", str(data), "--start", "identified", "--out",
-                 str(out), "--test-fraction", "0.25"]) == 0
+    assert (
+        main(
+            [
+                "identify",
+                "muscles",
+                str(data),
+                "--start",
+                "identified",
+                "--out",
+                str(out),
+                "--test-fraction",
+                "0.25",
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     r2 = float(printed.split("held-out last 25%: R^2 ")[1].split(",")[0])
     assert r2 > 0.95
@@ -311,14 +392,17 @@ def test_identify_muscles_command_on_normalised_emg(wearer_record, tmp_path, cap
     assert fitted.F_max != AAN_LITERATURE.F_max and len(fitted.S_c) == 8
 
 
-@pytest.mark.parametrize(("content", "message"), [
-    ("time,angle\n0,1\n", "missing column 'phi'"),
-    ("time,phi\n0,0.1\n0.01,abc\n", "'abc' is not a number"),
-    ("time,phi\n0,0.1\n0.02,0.1\n0.01,0.1\n", "is not after the previous"),
-    ("time,phi\n0,0.1\n0.01,0.1\n", "too short"),
-    ("time,phi\n0,0.1,3\n", "3 fields, the header has 2"),
-    ("", "empty file"),
-])
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ("time,angle\n0,1\n", "missing column 'phi'"),
+        ("time,phi\n0,0.1\n0.01,abc\n", "'abc' is not a number"),
+        ("time,phi\n0,0.1\n0.02,0.1\n0.01,0.1\n", "is not after the previous"),
+        ("time,phi\n0,0.1\n0.01,0.1\n", "too short"),
+        ("time,phi\n0,0.1,3\n", "3 fields, the header has 2"),
+        ("", "empty file"),
+    ],
+)
 def test_malformed_files_give_one_line_and_exit_2(tmp_path, capsys, content, message):
     path = tmp_path / "bad.csv"
     path.write_text(content)
@@ -328,8 +412,7 @@ def test_malformed_files_give_one_line_and_exit_2(tmp_path, capsys, content, mes
 
 
 def test_missing_torque_column_and_missing_file(tmp_path, capsys):
-    path = _write_csv(tmp_path / "a.csv", "time,phi", [np.arange(0, 30, 0.01),
-                                                      np.zeros(3000)])
+    path = _write_csv(tmp_path / "a.csv", "time,phi", [np.arange(0, 30, 0.01), np.zeros(3000)])
     assert main(["identify", "orthosis", str(path)]) == 2
     assert "missing column(s) tau_e" in capsys.readouterr().err
     assert main(["identify", "muscles", str(tmp_path / "nope.csv")]) == 2
@@ -338,9 +421,11 @@ def test_missing_torque_column_and_missing_file(tmp_path, capsys):
 
 def _tiny_scenario(tmp_path: Path) -> Path:
     path = tmp_path / "hold.toml"
-    path.write_text('record = ["knee.phi"]\n[simulation]\nname = "hold"\nstop_time = 0.01\n'
-                    'step = 0.001\n[components.knee]\nfmu = "KneeJoint"\n'
-                    'parameters = { phi0 = 1.0 }\n')
+    path.write_text(
+        'record = ["knee.phi"]\n[simulation]\nname = "hold"\nstop_time = 0.01\n'
+        'step = 0.001\n[components.knee]\nfmu = "KneeJoint"\n'
+        "parameters = { phi0 = 1.0 }\n"
+    )
     return path
 
 
@@ -354,12 +439,25 @@ def test_run_params_file_sets_start_values_and_set_wins(tmp_path, capsys):
         return float(rows[1].split(",")[1])
 
     out = tmp_path / "a"
-    assert main(["run", str(scenario), "--params", str(params), "--out", str(out),
-                 "--quiet"]) == 0
+    assert main(["run", str(scenario), "--params", str(params), "--out", str(out), "--quiet"]) == 0
     assert first_phi(out) == pytest.approx(0.5)
     out = tmp_path / "b"
-    assert main(["run", str(scenario), "--params", str(params), "--set", "knee.phi0=0.25",
-                 "--out", str(out), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(scenario),
+                "--params",
+                str(params),
+                "--set",
+                "knee.phi0=0.25",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert first_phi(out) == pytest.approx(0.25)
     bad = tmp_path / "bad.toml"
     bad.write_text('"orthosis.J" = 0.7\n')

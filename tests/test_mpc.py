@@ -25,8 +25,11 @@ def _chain_outputs(z, v_seq, Ts):
     y, dy, ddy = z
     out = []
     for v in v_seq:
-        y, dy, ddy = (y + dy * Ts + ddy * Ts**2 / 2 + v * Ts**3 / 6, dy + ddy * Ts + v * Ts**2 / 2,
-                      ddy + v * Ts)
+        y, dy, ddy = (
+            y + dy * Ts + ddy * Ts**2 / 2 + v * Ts**3 / 6,
+            dy + ddy * Ts + v * Ts**2 / 2,
+            ddy + v * Ts,
+        )
         out.append(y)
     return np.array(out)
 
@@ -69,12 +72,19 @@ def test_taylor_reference_and_clipping():
 def _extreme_chain_states(n, seed):
     rng = random.Random(seed)
     for _ in range(n):
-        z = (math.radians(rng.uniform(-20.0, 130.0)), rng.uniform(-15.0, 15.0),
-             rng.uniform(-300.0, 300.0))
+        z = (
+            math.radians(rng.uniform(-20.0, 130.0)),
+            rng.uniform(-15.0, 15.0),
+            rng.uniform(-300.0, 300.0),
+        )
         lo = rng.uniform(-5000.0, 500.0)
         hi = lo + rng.uniform(1e-3, 3000.0)
-        ref = (math.radians(rng.uniform(-30.0, 140.0)), rng.uniform(-3, 3), rng.uniform(-30, 30),
-               rng.uniform(-300, 300))
+        ref = (
+            math.radians(rng.uniform(-30.0, 140.0)),
+            rng.uniform(-3, 3),
+            rng.uniform(-30, 30),
+            rng.uniform(-300, 300),
+        )
         yield z, lo, hi, ref
 
 
@@ -100,8 +110,12 @@ def test_moderate_states_need_no_slack():
     mpc = ChainMpc(100.0, P)
     rng = random.Random(13)
     for _ in range(200):
-        x = (rng.uniform(0, 5000), rng.uniform(0, 400), math.radians(rng.uniform(15, 85)),
-             rng.uniform(-0.5, 0.5))
+        x = (
+            rng.uniform(0, 5000),
+            rng.uniform(0, 400),
+            math.radians(rng.uniform(15, 85)),
+            rng.uniform(-0.5, 0.5),
+        )
         lf2 = C.a6 * x[1] + C.a7 * math.cos(x[2]) + C.a9 * (x[2] - C.phi_r) + C.a8 * x[3]
         v_lo, v_hi = v_bounds(x, C)
         ref = (math.radians(rng.uniform(0, 90)), 0.0, 0.0, 0.0)
@@ -139,8 +153,12 @@ def test_warm_start_state_roundtrip_bit_identical():
 def _random_knee_states(n, seed):
     rng = random.Random(seed)
     for _ in range(n):
-        yield (rng.uniform(-500.0, 2e4), rng.uniform(-200.0, 1500.0),
-               math.radians(rng.uniform(-25.0, 145.0)), rng.uniform(-40.0, 40.0))
+        yield (
+            rng.uniform(-500.0, 2e4),
+            rng.uniform(-200.0, 1500.0),
+            math.radians(rng.uniform(-25.0, 145.0)),
+            rng.uniform(-40.0, 40.0),
+        )
 
 
 @pytest.mark.parametrize("mode", CONTROL_MODES)
@@ -148,8 +166,12 @@ def test_alpha_in_bounds_for_extreme_states(mode):
     law = FesControlLaw(mode=mode)
     rng = random.Random(10)
     for k, x in enumerate(_random_knee_states(300, 11)):
-        ref = (math.radians(rng.uniform(-10.0, 100.0)), rng.uniform(-2, 2), rng.uniform(-20, 20),
-               rng.uniform(-200, 200))
+        ref = (
+            math.radians(rng.uniform(-10.0, 100.0)),
+            rng.uniform(-2, 2),
+            rng.uniform(-20, 20),
+            rng.uniform(-200, 200),
+        )
         cmd = law.update(0.01 * k, x[2], x[3], x[0], x[1], *ref)
         assert not cmd.fault
         assert 0.0 <= cmd.alpha <= 1.0
@@ -164,9 +186,18 @@ def test_alpha_in_bounds_for_extreme_states(mode):
 
 
 BAD_INPUTS = [
-    dict(phi=float("nan")), dict(phi=float("inf")), dict(phi=7.0), dict(dphi=float("nan")),
-    dict(dphi=-1e4), dict(Kc=float("nan")), dict(Fc=float("-inf")), dict(Fc=1e7),
-    dict(yd=float("nan")), dict(dddyd=float("inf")), dict(t=float("nan")), dict(phi=None),
+    dict(phi=float("nan")),
+    dict(phi=float("inf")),
+    dict(phi=7.0),
+    dict(dphi=float("nan")),
+    dict(dphi=-1e4),
+    dict(Kc=float("nan")),
+    dict(Fc=float("-inf")),
+    dict(Fc=1e7),
+    dict(yd=float("nan")),
+    dict(dddyd=float("inf")),
+    dict(t=float("nan")),
+    dict(phi=None),
 ]
 
 
@@ -175,8 +206,17 @@ BAD_INPUTS = [
 def test_fail_safe_on_invalid_inputs(mode, use_observer):
     law = FesControlLaw(mode=mode, use_observer=use_observer)
     law.reset(math.pi / 2)
-    good = dict(t=0.0, phi=math.radians(60.0), dphi=0.0, Kc=2000.0, Fc=150.0,
-                yd=math.radians(45.0), dyd=0.0, ddyd=0.0, dddyd=0.0)
+    good = dict(
+        t=0.0,
+        phi=math.radians(60.0),
+        dphi=0.0,
+        Kc=2000.0,
+        Fc=150.0,
+        yd=math.radians(45.0),
+        dyd=0.0,
+        ddyd=0.0,
+        dddyd=0.0,
+    )
     k = 0
     for bad in BAD_INPUTS:
         if use_observer and set(bad) & {"dphi", "Kc", "Fc"}:
@@ -210,17 +250,28 @@ def test_unknown_mode_names_valid_ones():
 @pytest.mark.parametrize("mode", CONTROL_MODES)
 def test_control_law_state_roundtrip_bit_identical(mode, use_observer):
     rng = random.Random(12)
-    seq = [(0.01 * k, math.radians(rng.uniform(30, 90)), rng.uniform(-1, 1),
-            rng.uniform(0, 3000), rng.uniform(0, 300)) for k in range(80)]
+    seq = [
+        (
+            0.01 * k,
+            math.radians(rng.uniform(30, 90)),
+            rng.uniform(-1, 1),
+            rng.uniform(0, 3000),
+            rng.uniform(0, 300),
+        )
+        for k in range(80)
+    ]
     ref = (math.radians(45.0), 0.0, 0.0, 0.0)
     law = FesControlLaw(mode=mode, use_observer=use_observer)
     law.reset(math.pi / 2)
     for s in seq[:40]:
         law.update(*s, *ref)
     snap = law.get_state()
+
     def replay(ctrl):  # everything but the measured solve time
-        return [(c.alpha, c.pulse_width, c.v, c.fault) for c in
-                (ctrl.update(*s, *ref) for s in seq[40:])]
+        return [
+            (c.alpha, c.pulse_width, c.v, c.fault)
+            for c in (ctrl.update(*s, *ref) for s in seq[40:])
+        ]
 
     out = replay(law)
     other = FesControlLaw(mode=mode, use_observer=use_observer)

@@ -30,8 +30,9 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 @pytest.fixture(scope="module")
 def report(tmp_path_factory) -> tuple[Path, int, str]:
     out = tmp_path_factory.mktemp("report")
-    code = main(["report", "--out", str(out), "--only", ",".join(ONLY), "--quiet",
-                 "--bench-repeat", "1"])
+    code = main(
+        ["report", "--out", str(out), "--only", ",".join(ONLY), "--quiet", "--bench-repeat", "1"]
+    )
     page = (out / "index.html").read_text(encoding="utf-8")
     return out, code, page
 
@@ -85,7 +86,10 @@ def test_every_experiment_has_its_section(report):
 def _criteria(page: str) -> dict[str, tuple[str, str]]:
     rows = re.findall(
         r'<tr class="criterion" data-key="([^"]+)">.*?<td class="value">(.*?)</td>'
-        r'<td class="mark [A-Z]+">(.*?)</td></tr>', page, re.S)
+        r'<td class="mark [A-Z]+">(.*?)</td></tr>',
+        page,
+        re.S,
+    )
     return {html.unescape(k): (html.unescape(v), m) for k, v, m in rows}
 
 
@@ -103,8 +107,13 @@ def test_every_criterion_has_a_value_and_a_mark(report):
         for crit in load_scenario(REPO / "scenarios" / f"{scenario}.toml").criteria:
             assert f"{run}.{crit['metric']}" in criteria
     # the cross-run comparisons and the benchmark targets of issue 2
-    for key in ("fes_step.pp_converges", "fes_step.mpc_faster", "fes_step.pp_saturates",
-                "fes_step.solve_median", "fes_step.wall_time"):
+    for key in (
+        "fes_step.pp_converges",
+        "fes_step.mpc_faster",
+        "fes_step.pp_saturates",
+        "fes_step.solve_median",
+        "fes_step.wall_time",
+    ):
         assert key in criteria
     # the report is a view: its values are the runs' own summary.json values
     summary = json.loads((out / "runs" / "fes_step_mpc" / "summary.json").read_text())
@@ -119,14 +128,28 @@ def test_acceptance_lists_parameters_and_versions(report):
     _, _, page = report
     text = html.unescape(page)
     acceptance = text.split("id='acceptance'")[1].split("id='parameters'")[0]
-    for phrase in ("under 0.2 ms", "under 2 s of wall time", "1.3 x", "3 x faster than real time",
-                   "RMS tracking error under 1.0 deg", "correlation above 0.9", "eq. (11)"):
+    for phrase in (
+        "under 0.2 ms",
+        "under 2 s of wall time",
+        "1.3 x",
+        "3 x faster than real time",
+        "RMS tracking error under 1.0 deg",
+        "correlation above 0.9",
+        "eq. (11)",
+    ):
         assert phrase in acceptance, phrase
     assert "not run in this report" in acceptance  # aan_assist etc. were left out by --only
     import numpy
 
-    for name in ("Knee presets", "MPC ([FES] eqs. 19-20)", "AAN gains", "Hill muscles",
-                 numpy.__version__, "daqp", "pythonfmu"):
+    for name in (
+        "Knee presets",
+        "MPC ([FES] eqs. 19-20)",
+        "AAN gains",
+        "Hill muscles",
+        numpy.__version__,
+        "daqp",
+        "pythonfmu",
+    ):
         assert name in text, name
 
 
@@ -139,11 +162,16 @@ def test_unknown_experiment_is_bad_input(tmp_path, capsys):
 def test_chromium_renders_every_image(report, tmp_path):
     _, _, page = report
     probe = tmp_path / "probe.html"
-    script = ("<script>window.onload=()=>{document.body.setAttribute('data-rendered',"
-              "[...document.images].filter(i=>i.complete&&i.naturalWidth>300).length)}</script>")
+    script = (
+        "<script>window.onload=()=>{document.body.setAttribute('data-rendered',"
+        "[...document.images].filter(i=>i.complete&&i.naturalWidth>300).length)}</script>"
+    )
     probe.write_text(page.replace("</body>", script + "</body>"), encoding="utf-8")
     dom = subprocess.run(
-        ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--dump-dom",
-         probe.as_uri()], capture_output=True, text=True, timeout=120).stdout
+        ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--dump-dom", probe.as_uri()],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    ).stdout
     rendered = re.search(r'data-rendered="(\d+)"', dom)
     assert rendered is not None and int(rendered.group(1)) == len(ONLY)

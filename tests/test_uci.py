@@ -54,11 +54,14 @@ def test_reader_parses_header_columns_and_the_held_angle(tmp_path):
     assert np.all(np.abs(np.diff(phi)) < np.abs(np.diff(np.radians(rec.angle_deg))).max())
 
 
-@pytest.mark.parametrize(("row", "message"), [
-    ("0.1\t0.2\t0.3\t60", "expected 5 tab-separated columns"),
-    ("0.1\t0.2\tx\t0.3\t60", "non-numeric value"),
-    ("0.1\t0.2\tnan\t0.3\t60", "non-finite value"),
-])
+@pytest.mark.parametrize(
+    ("row", "message"),
+    [
+        ("0.1\t0.2\t0.3\t60", "expected 5 tab-separated columns"),
+        ("0.1\t0.2\tx\t0.3\t60", "non-numeric value"),
+        ("0.1\t0.2\tnan\t0.3\t60", "non-finite value"),
+    ],
+)
 def test_reader_rejects_malformed_rows_with_the_line_number(tmp_path, row, message):
     with pytest.raises(UciFormatError, match=message) as info:
         read_uci(_synthetic(tmp_path / "bad.txt", row=row))
@@ -101,8 +104,22 @@ def test_seated_recording_matches_models_md_4b():
 @needs_data
 def test_emg_torque_on_5nsen_fits_the_first_half_and_reports_the_second(tmp_path, capsys):
     out = tmp_path / "et"
-    assert main(["identify", "emg-torque", str(SEATED), "--mass", "75", "--height", "1.75",
-                 "--out-dir", str(out)]) == 0
+    assert (
+        main(
+            [
+                "identify",
+                "emg-torque",
+                str(SEATED),
+                "--mass",
+                "75",
+                "--height",
+                "1.75",
+                "--out-dir",
+                str(out),
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     assert "Sanchez and J. Sotelo, CC BY 4.0" in printed
     figure = out / "emg_torque.png"

@@ -30,9 +30,12 @@ def _cmd_geometry(args: argparse.Namespace) -> int:
     from kneecosim.models.geometry_fit import fit_from_osim, format_table
 
     try:
-        geometry = fit_from_osim(path, hip_flexion_deg=args.hip_flexion,
-                                 knee_range_deg=(args.knee_min, args.knee_max),
-                                 step_deg=args.step)
+        geometry = fit_from_osim(
+            path,
+            hip_flexion_deg=args.hip_flexion,
+            knee_range_deg=(args.knee_min, args.knee_max),
+            step_deg=args.step,
+        )
     except Exception as exc:  # noqa: BLE001 - OpenSim raises its own types
         raise UsageError(f"{path}: cannot fit the knee muscle geometry: {exc}") from None
     table = format_table(geometry)

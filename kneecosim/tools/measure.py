@@ -67,12 +67,19 @@ def run_bare(
     for c in system.order:  # everything looked up once: the loop is only the calls
         handle, set_real, get_real, do_step, _ = c.slave.raw_fmi2()
         inputs, outputs = c.inputs, c.outputs
-        plan.append((
-            c.multiple, c.multiple * base, handle, set_real, get_real, do_step,
-            [(src.outputs.values, idx) for src, idx in c.input_sources],
-            None if inputs is None else (inputs.vrs, inputs.n, inputs.values),
-            None if outputs is None else (outputs.vrs, outputs.n, outputs.values),
-        ))
+        plan.append(
+            (
+                c.multiple,
+                c.multiple * base,
+                handle,
+                set_real,
+                get_real,
+                do_step,
+                [(src.outputs.values, idx) for src, idx in c.input_sources],
+                None if inputs is None else (inputs.vrs, inputs.n, inputs.values),
+                None if outputs is None else (outputs.vrs, outputs.n, outputs.values),
+            )
+        )
     t0 = clock()
     for k in range(n):
         t = k * base
