@@ -39,6 +39,8 @@ ADAPTERS: dict[str, str] = {
     "EmgTorqueEstimator": "emg_torque_estimator:EmgTorqueEstimator",
     "OrthosisController": "orthosis_controller:OrthosisController",
     "Wearer": "wearer:Wearer",
+    "OrthosisEncoder": "orthosis_hardware:OrthosisEncoder",
+    "OrthosisMotor": "orthosis_hardware:OrthosisMotor",
     "KneeJointC": "knee_joint:KneeJoint",  # native C (NATIVE_SOURCES), KneeJoint's interface
 }
 

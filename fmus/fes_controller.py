@@ -82,12 +82,19 @@ class FesController(BlockAdapter):
             10,
         ),
         Var(
+            "offset_free",
+            "parameter",
+            False,
+            description="Extension (not [FES]'s law): estimate a flexion-acceleration bias, "
+            "our stand-in for the MATLAB MPC Toolbox's default output-disturbance integrator",
+        ),
+        Var(
             "bias_time_constant",
             "parameter",
-            FES_BIAS_TIME_CONSTANT or 0.0,
+            FES_BIAS_TIME_CONSTANT,
             "s",
-            "Offset-free acceleration-bias filter, true-state mode (0: off)",
-            0,
+            "Bias filter time constant of offset_free in the true-state mode",
+            1e-3,
             100,
         ),
         Var("pole1", "parameter", _P[0], "1/s", "Pole placement closed-loop pole 1", -1e3, 0),
@@ -141,6 +148,14 @@ class FesController(BlockAdapter):
             1e-3,
             depends_on=_COMMAND_INPUTS,
         ),
+        Var(
+            "alpha_command",
+            "output",
+            0.0,
+            "1",
+            "Linearising input before the [0, 1] limit (alpha is this clipped)",
+            depends_on=_COMMAND_INPUTS,
+        ),
         Var("v", "output", 0.0, "rad/s3", "Linearised input v = y'''"),
         Var(
             "solve_time",
@@ -162,7 +177,8 @@ class FesController(BlockAdapter):
             stim=dataclass_from_vars(self, StimulationParams),
             mpc=dataclass_from_vars(self, MpcParams),
             pp=PolePlacementParams(poles=(self.pole1, self.pole2, self.pole3)),
-            bias_time_constant=self.bias_time_constant or None,
+            offset_free=bool(self.offset_free),
+            bias_time_constant=self.bias_time_constant,
         )
         self._law.reset(self.phi0)
 
@@ -184,5 +200,6 @@ class FesController(BlockAdapter):
             self.dddphi_ref,
         )
         self.alpha, self.pulse_width, self.v = cmd.alpha, cmd.pulse_width, cmd.v
+        self.alpha_command = cmd.alpha_command
         self.solve_time = cmd.solve_time if self.measure_solve_time else 0.0
         self.fault = cmd.fault

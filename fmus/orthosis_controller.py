@@ -53,6 +53,14 @@ class OrthosisController(BlockAdapter):
             depends_on=("phi", "dphi", "phi_ref", "dphi_ref", "ddphi_ref", "tau_h", "tau_hd"),
         ),
         Var(
+            "tau_e_command",
+            "output",
+            0.0,
+            "N.m",
+            "Torque the law asks for, before the tau_max limit (tau_e is this clipped)",
+            depends_on=("phi", "dphi", "phi_ref", "dphi_ref", "ddphi_ref", "tau_h", "tau_hd"),
+        ),
+        Var(
             "lam",
             "output",
             _G.lambda0,
@@ -98,4 +106,5 @@ class OrthosisController(BlockAdapter):
             self.tau_h,
             self.tau_hd,
         )
+        self.tau_e_command = self._law.last_command
         self.error = self.phi - self.phi_ref

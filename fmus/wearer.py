@@ -72,6 +72,16 @@ class Wearer(BlockAdapter):
         Var("seed", "parameter", 0, description="Seed of the EMG noise", min=0, max=2**31 - 1),
         Var("emg_rms", "parameter", EMG_MVC_RMS_MV, "mV", "EMG rms at full excitation", 0, 100),
         Var("sensor_noise", "parameter", EMG_SENSOR_NOISE_MV, "mV", "Sensor noise rms", 0, 100),
+        Var(
+            "gain_drift",
+            "parameter",
+            0.0,
+            "1",
+            "Electrode gain drift: relative rise of the EMG amplitude per minute "
+            "(realistic: parameters.EMG_GAIN_DRIFT_PER_MIN)",
+            -1,
+            1,
+        ),
         *knee_parameter_vars(_K, "For the needed torque: "),
         Var("phi", "input", 1.2217304763960306, "rad", "Knee flexion angle"),
         Var("dphi", "input", 0.0, "rad/s", "Knee flexion angular velocity"),
@@ -108,6 +118,7 @@ class Wearer(BlockAdapter):
             emg_rms_mv=self.emg_rms,
             sensor_noise_mv=self.sensor_noise,
             seed=int(self.seed),
+            gain_drift_per_min=float(self.gain_drift),
         )
 
     def advance(self, t: float, h: float) -> None:

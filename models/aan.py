@@ -65,6 +65,7 @@ class AanController:
         self._d_abs_delta = 0.0
         self._primed = False
         self.fault_count = 0
+        self.last_command = 0.0
 
     def get_state(self) -> dict[str, Any]:
         return {
@@ -72,6 +73,7 @@ class AanController:
             "d_abs_delta": self._d_abs_delta,
             "primed": self._primed,
             "fault_count": self.fault_count,
+            "last_command": self.last_command,
         }
 
     def set_state(self, state: dict[str, Any]) -> None:
@@ -79,8 +81,10 @@ class AanController:
         self._d_abs_delta = float(state["d_abs_delta"])
         self._primed = bool(state["primed"])
         self.fault_count = int(state["fault_count"])
+        self.last_command = float(state.get("last_command", 0.0))
 
     def _fault(self) -> tuple[float, float, float, bool]:
+        self.last_command = 0.0
         self._primed = False
         self._d_abs_delta = 0.0
         self.fault_count += 1
@@ -137,5 +141,6 @@ class AanController:
         )
         if not (math.isfinite(tau_e) and math.isfinite(lam) and math.isfinite(s)):
             return self._fault()
+        self.last_command = tau_e  # before the motor limit: what a criterion can check
         tau_e = min(max(tau_e, -self.tau_max), self.tau_max)
         return tau_e, lam, s, False

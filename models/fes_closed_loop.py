@@ -55,6 +55,7 @@ def simulate_fes(
     observer: ObserverParams = DEFAULT_OBSERVER,
     angle_noise_std: float = 0.0,
     seed: int = 0,
+    offset_free: bool = False,
 ) -> dict[str, np.ndarray]:
     """Simulate ``duration`` s of the closed loop; returns arrays sampled every h (at t_k,
     before the step): t, phi, dphi, alpha, pulse_width, Kc, Fc, phi_ref, v, solve_time, fault,
@@ -75,6 +76,7 @@ def simulate_fes(
         mpc=mpc,
         pp=pp,
         observer=observer,
+        offset_free=offset_free,
     )
     ctrl.reset(phi0, dphi0)
     muscle = DemarMuscle(muscle_model, demar, geom, stim)
@@ -94,10 +96,11 @@ def simulate_fes(
         "solve_time",
         "fault",
         "tau_disturbance",
+        "alpha_command",
     )
     rec: dict[str, list[float]] = {k: [0.0] * n for k in cols}
     phi, dphi = phi0, dphi0
-    alpha = pw = v = st = 0.0
+    alpha = pw = v = st = command = 0.0
     fault = 0.0
     for k in range(n):
         t = k * h
@@ -112,6 +115,7 @@ def simulate_fes(
                 cmd.solve_time,
                 float(cmd.fault),
             )
+            command = cmd.alpha_command
         tau_d = tau_disturbance(t) if tau_disturbance is not None else 0.0
         rec["t"][k] = t
         rec["phi"][k] = phi
@@ -125,6 +129,7 @@ def simulate_fes(
         rec["solve_time"][k] = st if k % every == 0 else 0.0
         rec["fault"][k] = fault
         rec["tau_disturbance"][k] = tau_d
+        rec["alpha_command"][k] = command
         muscle.step(t, h, pw, phi, dphi)
         phi, dphi = knee_model.integrate(plant_knee, phi, dphi, muscle.torque + tau_d, h)
     return {k: np.asarray(v_) for k, v_ in rec.items()}

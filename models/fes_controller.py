@@ -4,12 +4,16 @@ MODELS.md 3: the linearising law (iofl) turns the simplified knee-muscle model i
 MPC (eqs. 19-20, mpc.ChainMpc) or pole placement (eqs. 16-18) chooses v; alpha = the linearising
 input clipped to [0, 1]; the pulse width inverts the recruitment curve. Fail-safe: any invalid
 input gives alpha = 0, pulse width 0 and fault = True.
+
+By default this is [FES]'s law exactly. ``offset_free=True`` adds a labelled extension (an
+estimated acceleration bias, parameters.FES_OFFSET_FREE). ``FesCommand.alpha_command`` is the
+linearising input before the [0, 1] limit, so a criterion can see what the limit hides.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from kneecosim.models.demar import pulse_width_for
 from kneecosim.models.iofl import SimplifiedCoefficients, lie_derivatives
@@ -25,6 +29,7 @@ from kneecosim.models.parameters import (
     DEFAULT_STIMULATION,
     FES_BIAS_TIME_CONSTANT,
     FES_HEALTHY,
+    FES_OFFSET_FREE,
     DemarParams,
     FesSafetyLimits,
     KneeParams,
@@ -45,13 +50,15 @@ MAX_OBSERVER_DT = 0.1
 @dataclass(frozen=True)
 class FesCommand:
     """Controller output: recruitment alpha in [0, 1], pulse width (s) in [0, pw_max], the
-    linearised input v (rad/s^3), the MPC solve time (s, 0 for pole placement), fault flag."""
+    linearised input v (rad/s^3), the MPC solve time (s, 0 for pole placement), fault flag,
+    and alpha_command: the linearising input (v - L_f^3 h)/(L_g L_f^2 h) before the limit."""
 
     alpha: float
     pulse_width: float
     v: float
     solve_time: float
     fault: bool
+    alpha_command: float = 0.0
 
 
 _SAFE = FesCommand(alpha=0.0, pulse_width=0.0, v=0.0, solve_time=0.0, fault=True)
@@ -72,7 +79,8 @@ class FesControlLaw:
         pp: PolePlacementParams = DEFAULT_POLE_PLACEMENT,
         observer: ObserverParams = DEFAULT_OBSERVER,
         limits: FesSafetyLimits = DEFAULT_FES_SAFETY,
-        bias_time_constant: float | None = FES_BIAS_TIME_CONSTANT,
+        offset_free: bool = FES_OFFSET_FREE,
+        bias_time_constant: float = FES_BIAS_TIME_CONSTANT,
     ) -> None:
         if mode not in CONTROL_MODES:
             raise ValueError(
@@ -87,12 +95,15 @@ class FesControlLaw:
         v_scale = mpc.v_scale if mpc.v_scale is not None else abs(c.a6 * c.a5)
         self.mpc = ChainMpc(v_scale, mpc) if mode == "mpc" else None
         self.gains = pole_placement_gains(pp.poles)
+        #: the labelled extension (parameters.FES_OFFSET_FREE): False is [FES]'s law exactly
+        self.offset_free = bool(offset_free)
+        if self.offset_free:
+            observer = replace(observer, estimate_disturbance=True)
         self.observer = KneeMuscleEkf(c, observer) if self.use_observer else None
-        # Offset-free term in the true-state mode (the observer mode estimates it as a state
-        # when ObserverParams.estimate_disturbance).
+        # Offset-free term in the true-state mode (the observer mode estimates it as a state).
         self.bias_estimator = (
             AccelerationBiasEstimator(bias_time_constant)
-            if bias_time_constant is not None and not self.use_observer
+            if self.offset_free and not self.use_observer
             else None
         )
         self.reset(math.pi / 2)
@@ -175,12 +186,15 @@ class FesControlLaw:
         except TypeError:
             ok = False
         dt = 0.0
+        first = self._t_prev is None
         if math.isfinite(t):
             if self._t_prev is not None:
                 dt = min(MAX_OBSERVER_DT, max(0.0, t - self._t_prev))
             self._t_prev = t
         obs = self.observer
         if obs is not None:
+            if first and ok:  # a real controller's model starts from its first measurement
+                obs.reset(phi)
             obs.predict(dt, self._alpha)  # over the last interval, with what was applied
             if ok:
                 obs.correct(phi)
@@ -220,14 +234,15 @@ class FesControlLaw:
         else:
             yd, dyd, ddyd, dddyd = ref
             v = pole_placement_v(x[2] - yd, x[3] - dyd, y2 - ddyd, dddyd, self.gains)
-        alpha = (v - lf3) / lglf2 if math.isfinite(v) else 0.0
-        if not math.isfinite(alpha):
+        command = (v - lf3) / lglf2 if math.isfinite(v) else 0.0
+        if not math.isfinite(command):
             return _SAFE
-        alpha = min(1.0, max(0.0, alpha))
+        alpha = min(1.0, max(0.0, command))
         return FesCommand(
             alpha=alpha,
             pulse_width=pulse_width_for(alpha, self.stim),
             v=v,
             solve_time=solve_time,
             fault=False,
+            alpha_command=command,
         )

@@ -3,7 +3,7 @@
 Formulation (chosen where [FES] is silent, see MpcParams):
 - prediction model: z = [y, y', y''] in degrees, y''' = v, zero-order hold at Ts;
 - decision x = [w_0 .. w_{Nu-1}, s]: w_i = v_i / v_scale (v normalised by a fixed scale in
-  rad/s^3, MpcParams.v_scale, tuned to ~1/15 of the span of v's bounds), held after Nu moves
+  rad/s^3, MpcParams.v_scale, 8 rad/s^3 tuned for Fig. 14, see MpcParams), held after Nu moves
   (w_j = w_{Nu-1} for j >= Nu), and one slack s >= 0 (deg) softening the output constraint;
 - cost: sum_{i=1..Np} Q (y_{k+i} - r_{k+i})^2 + sum_{i<Nu} R (w_i - w_{i-1})^2 + rho s^2 + rho1 s,
   w_{-1} the previously applied (normalised) v;

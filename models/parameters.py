@@ -40,11 +40,16 @@ class KneeParams:
 FES_HEALTHY = KneeParams(J=0.1682, tau_g=4.8852 * G * 0.1946, B=0.0838, K=0.17)
 FES_PARAPLEGIC_1 = KneeParams(J=0.1536, tau_g=4.5830 * G * 0.192, B=0.0659, K=0.1095)
 FES_PARAPLEGIC_2 = KneeParams(J=0.2092, tau_g=5.6162 * G * 0.2026, B=0.0897, K=0.0529)
+# [FES] Table 3's I is below m l_c^2 for all three subjects (healthy 0.1682 < 0.185), so it is
+# about the shank's centre of mass; about the knee axis (parallel axis) I + m l_c^2 = 0.353 kg m^2
+# (De Leva: 0.36). The physically consistent alternative to FES_HEALTHY (docs/physics.md 1).
+FES_HEALTHY_KNEE_AXIS = replace(FES_HEALTHY, J=0.1682 + 4.8852 * 0.1946**2)
 # [AAN] Table I: subject + orthosis, rest at phi_r = pi/2 (MODELS.md section 0).
 AAN_SUBJECT = KneeParams(J=0.7, tau_g=18.0, B=2.0, K=4.0)
 
 KNEE_PRESETS: dict[str, KneeParams] = {
     "fes_healthy": FES_HEALTHY,
+    "fes_healthy_knee_axis": FES_HEALTHY_KNEE_AXIS,
     "fes_paraplegic_1": FES_PARAPLEGIC_1,
     "fes_paraplegic_2": FES_PARAPLEGIC_2,
     "aan_subject": AAN_SUBJECT,
@@ -108,7 +113,7 @@ class StimulationParams:
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class MpcParams:
-    """[FES] eqs. (19)-(20). Q and R act on y in degrees and dv normalised by v's bound span."""
+    """[FES] eqs. (19)-(20). Q acts on y in degrees, R on dv normalised by v_scale."""
 
     Ts: float = 0.01  # s
     Np: int = 30
@@ -117,22 +122,22 @@ class MpcParams:
     R: float = 0.5
     phi_min: float = 0.0  # rad
     phi_max: float = math.pi / 2  # rad
-    # v normalisation (rad/s^3): R weighs (dv / v_scale)^2 against Q (y error in deg)^2.
-    # Tuned (chosen): 100 rad/s^3, about 1/15 of the span of v's bounds (|a6 a5 F| ~ 1500
-    # rad/s^3 at 45 deg). Normalising by the span itself makes the MPC so aggressive that braking
-    # saturates (alpha = 0 for 100+ ms) and a 90->45 deg step overshoots by ~30 deg. A fixed
-    # scale keeps the QP Hessian constant. None: use the span at F = 1, |a6 a5|.
-    v_scale: float | None = 100.0
+    # Units of Q and R (MODELS.md 3 asks them stated): Q = 1 weighs (y - w)^2 with y in
+    # degrees; R = 0.5 weighs (dv / v_scale)^2, v normalised by v_scale (rad/s^3).
+    # Tuned (chosen) for [FES] Fig. 14's contrast: 8 rad/s^3 (about 1/190 of |a6 a5 F| ~ 1500
+    # rad/s^3 at 45 deg) with the reference time constant below keeps alpha off both limits
+    # through the 90 -> 45 deg step (0 s at the limit, settling 0.69 s; pole placement: 0.16 s
+    # at alpha = 0 and 0.83 s). Larger scales settle faster but coast at alpha = 0 after the
+    # first pulse (100 rad/s^3: 0.19 s at the limit, settling 0.46 s). None: the span at F = 1.
+    v_scale: float | None = 8.0
     # Soft output constraint (chosen): quadratic and exact-penalty weights on the slack (deg),
     # large against Q*Np*(tens of deg)^2 so the constraint only yields when infeasible.
     slack_weight: float = 1e5
     slack_linear_weight: float = 1e3
     # Reference trajectory over the horizon (Camacho & Bordons' w_{k+i}): starts at the measured
-    # output and joins the set point as exp(-i Ts / tau); 0 = the set point itself. Tuned
-    # (chosen): with y''' = v, Q on y only and Np*Ts = 0.3 s, the set point itself gives the
-    # MPC a 4-11 % linear overshoot plus the braking saturation above; 0.175 s gives a
-    # 90->45 deg step with < 0.1 deg overshoot in ~0.45 s (the overshoot returns below ~0.13 s).
-    reference_time_constant: float = 0.175  # s
+    # output and joins the set point as exp(-i Ts / tau); 0 = the set point itself (chosen: with
+    # 0 the step overshoots 10 deg; 0.15 s gives none).
+    reference_time_constant: float = 0.15  # s
 
 
 @dataclass(frozen=True)
@@ -234,6 +239,54 @@ AAN_TAU_MAX = 40.0  # N m
 EMG_MVC_RMS_MV = 1.0  # mV
 EMG_BAND_HZ = (20.0, 450.0)
 EMG_SENSOR_NOISE_MV = 0.001  # mV (Delsys-class sensors: baseline noise < 1 uV rms)
+# Realism layer of the [AAN] scenarios (chosen, no number in [AAN]): EMG noise as recorded beside
+# a running motor drive (mains and switching interference, 5 uV rms) and an electrode gain that
+# rises 10 % per minute as sweat lowers the skin-electrode impedance. The wearer FMU's defaults
+# are the ideal values (sensor noise above, no drift); the scenarios set these.
+EMG_REALISTIC_NOISE_MV = 0.005  # mV
+EMG_GAIN_DRIFT_PER_MIN = 0.10  # relative amplitude change per minute
+
+
+@dataclass(frozen=True)
+class OrthosisHardwareParams:
+    """Realism layer of the orthosis chain (models/orthosis_hardware.py). [AAN] IV names the
+    hardware (Maxon BLDC + EPOS 70/10 current regulator, incremental encoder, dSPACE DS1103 at
+    1 kHz, velocity by numerical differentiation) but gives no numbers: values are chosen, each
+    with its reason. IDEAL_ORTHOSIS_HARDWARE (all zero) passes the exact states and command."""
+
+    # chosen: a 1024-line incremental encoder on the joint read in quadrature (x4), a common
+    # choice for joint-side orthosis encoders; 0.088 deg per count.
+    counts_per_rev: int = 4096
+    # chosen: angle noise before quantisation (rad rms), 0.02 deg: mechanical play and
+    # electrical noise of the read-out; of the order of one count.
+    angle_noise: float = math.radians(0.02)
+    # chosen: first-order low-pass of the backward difference (Hz); 20 Hz passes the
+    # 0.2 Hz trajectory and its harmonics and cuts the 1.5 rad/s count steps at 1 kHz.
+    velocity_cutoff: float = 20.0
+    # chosen: 1 control period (1 ms at [AAN]'s 1 kHz) between the sample that is read and the
+    # command that is applied (read, compute, write on the next tick).
+    delay_samples: int = 1
+    # chosen: first-order torque bandwidth (Hz) of current loop + drive train; EPOS current
+    # loops close at kHz rates, a geared drive with cable/belt compliance at tens of Hz.
+    torque_bandwidth: float = 50.0
+    # chosen: Coulomb and viscous friction of a geared BLDC drive reflected to the knee, of
+    # the order reported for geared knee exoskeleton drives (about 1 N m, 0.1-0.5 N m s/rad).
+    coulomb_friction: float = 1.0  # N m
+    viscous_friction: float = 0.3  # N m s/rad
+    # chosen: velocity scale of the smoothed sign tanh(phi'/v) of the Coulomb term (rad/s).
+    friction_velocity: float = 0.01
+
+
+DEFAULT_ORTHOSIS_HARDWARE = OrthosisHardwareParams()
+IDEAL_ORTHOSIS_HARDWARE = OrthosisHardwareParams(
+    counts_per_rev=0,
+    angle_noise=0.0,
+    velocity_cutoff=0.0,
+    delay_samples=0,
+    torque_bandwidth=0.0,
+    coulomb_friction=0.0,
+    viscous_friction=0.0,
+)
 
 DEFAULT_EMG_FILTER = EmgFilterParams()
 DEFAULT_AAN_GAINS = AanGains()
@@ -257,7 +310,7 @@ class ObserverParams:
     initial_std: tuple[float, float, float, float] = (200.0, 20.0, math.radians(1.0), 0.1)
     max_substep: float = 0.005  # s, RK4 substep of the prediction
     # Offset-free augmentation: a random-walk flexion acceleration bias (rad/s^2).
-    estimate_disturbance: bool = True
+    estimate_disturbance: bool = False  # extension (see FES_BIAS_TIME_CONSTANT); off = paper
     disturbance_noise: float = 10.0  # (rad/s^2)^2 per s (tuned: Fig. 16 mismatch within 0.1 deg)
     disturbance_initial_std: float = 1.0  # rad/s^2
 
@@ -276,15 +329,22 @@ class FesSafetyLimits:
 
 DEFAULT_OBSERVER = ObserverParams()
 DEFAULT_FES_SAFETY = FesSafetyLimits()
-# Offset-free IOFL (chosen): the controller estimates a constant flexion-acceleration bias d
-# (phi'' = model + d; absorbs e.g. a wrong shank mass / centre of gravity, MODELS.md 3 Fig. 16)
-# from the measured phi' (true-state mode) or as an EKF state (observer mode). None disables it
-# (the paper's law literally). Time constant of the true-state bias filter:
-FES_BIAS_TIME_CONSTANT: float | None = 0.2  # s
-# Alternative pulse-rate preset (chosen): MODELS.md 2 expects a 40-70 N peak-to-peak ripple,
-# but with U_r = 1.33/s the force only relaxes ~U_r (1/f - T_c) ~ 4 % between pulses (about
-# 6 N at alpha = 0.25). Faster relaxation with the same duty-cycle average (d U_c + (1-d) U_r
-# = u_ch = 10/s) and Fm_full, Km_full rescaled by u_ch/(d U_c) gives a ~25-30 N ripple.
+# Offset-free IOFL: an EXTENSION, off by default ([FES] eq. 16 and its MPC have no integral
+# action). The controller estimates a constant flexion-acceleration bias d (phi'' = model + d;
+# absorbs e.g. a wrong shank mass / centre of gravity) from the measured phi' (true-state mode)
+# or as an EKF state (observer mode, ObserverParams.estimate_disturbance). Reason: [FES] ran its
+# MPC through the MATLAB MPC Toolbox (mpcsim, section 4), whose default estimator adds an
+# integrating output disturbance to every measured output and so tracks without offset; this
+# bias is our stand-in for it (a different disturbance model with the same steady-state effect).
+FES_OFFSET_FREE = False  # the paper's law (the default); True: the labelled extension
+# Time constant of the true-state bias filter when the extension is on (chosen: 0.2 s removes a
+# 20 % mass/CoG mismatch's offset within ~1 s without exciting the 25 Hz ripple).
+FES_BIAS_TIME_CONSTANT = 0.2  # s
+# Alternative pulse-rate preset (chosen): with U_r = 1.33/s the force relaxes only
+# 1 - exp(-U_r (1/f - T_c)/D), 3-4 %, between pulses, a 6-9 N peak-to-peak ripple at alpha =
+# 0.25 (MODELS.md 2, corrected). Faster relaxation with the same duty-cycle average
+# (d U_c + (1-d) U_r = u_ch = 10/s) and Fm_full, Km_full rescaled by u_ch/(d U_c) gives a
+# ~25-30 N ripple, for users whose muscle relaxes faster.
 DEMAR_STRONG_RIPPLE = replace(
     DemarParams(),
     U_c=22.0,

@@ -20,7 +20,8 @@ Used in place of [AAN]'s healthy subject (section IV) to close the loop in simul
   another set, e.g. ``AAN_IDENTIFIED``), including the passive damping f_d.
 - Raw EMG per sensor channel (mV): ``emg_rms * u_ch * n(t) + noise * w(t)``, u_ch the
   electrode's weighted excitation, n(t) unit-rms Gaussian noise band-limited to 20-450 Hz
-  (4th-order Butterworth band-pass at 1 kHz), w(t) white sensor noise. Seeded and
+  (4th-order Butterworth band-pass at 1 kHz), w(t) white sensor noise, the amplitude scaled by
+  an electrode gain that drifts linearly, ``1 + gain_drift_per_min t / 60``. Seeded and
   deterministic; noise is generated in blocks whose filter state and position are part of
   ``get_state``.
 """
@@ -144,8 +145,10 @@ class SimulatedWearer:
         band_hz: tuple[float, float] = EMG_BAND_HZ,
         fs: float = 1000.0,
         seed: int = 0,
+        gain_drift_per_min: float = 0.0,
     ) -> None:
         self.trajectory = trajectory
+        self.gain_drift_per_min = float(gain_drift_per_min)
         self.knee = knee
         self.params = params
         self.geometry = geometry
@@ -290,7 +293,10 @@ class SimulatedWearer:
         u = self.excitation_for_torque(self.intended_last, unit)
         self.excitation_last = u
         carrier, white = self._next_noise()
-        amp, noise = self.emg_rms_mv, self.sensor_noise_mv
+        # electrode gain drift (skin impedance changes while worn): a linear rise of the EMG
+        # amplitude, the same for every electrode (parameters.EMG_GAIN_DRIFT_PER_MIN)
+        amp = self.emg_rms_mv * (1.0 + self.gain_drift_per_min * t / 60.0)
+        noise = self.sensor_noise_mv
         emg = [
             amp * sum(w * u[j] for j, w in row) * carrier[ch] + noise * white[ch]
             for ch, row in enumerate(self._rows)

@@ -11,7 +11,8 @@ A metric is a table in the scenario::
     band = 2.0                    # in scaled units
     start = 2.0                   # window [start, end] in s (defaults: whole run)
 
-Criteria compare a metric with bounds: ``[[criteria]] metric = "settling_time", max = 1.0``.
+Criteria compare a metric with bounds: ``[[criteria]] metric = "settling_time", max = 1.0``;
+``cases = ["mpc"]`` restricts a criterion to the named cases of a multi-case scenario.
 """
 
 from __future__ import annotations
@@ -150,6 +151,32 @@ def saturated_fraction(spec: dict[str, Any], data: Arrays) -> float:
     return float(np.mean((y <= lo + 1e-9) | (y >= hi - 1e-9)))
 
 
+def value_range(spec: dict[str, Any], data: Arrays) -> float:
+    """max - min of the signal over the window: how far it still moves."""
+    return float(np.ptp(_signals(spec, data)[1]))
+
+
+def ripple(spec: dict[str, Any], data: Arrays) -> float:
+    """Median, over whole ``period``s (s) of the window, of the peak-to-peak of the signal minus
+    its one-period moving average: the ripple at that period with the slow swing removed."""
+    t, y, _ = _signals(spec, data)
+    period = float(spec["period"])
+    n = int(round(period / float(np.median(np.diff(t))))) if t.size > 1 else 0
+    if n < 2 or y.size < 3 * n:
+        raise MetricError(f"metric '{spec['name']}': window shorter than 3 periods")
+    residual = (y - np.convolve(y, np.ones(n) / n, mode="same"))[n:-n]
+    periods = residual[: residual.size // n * n].reshape(-1, n)
+    return float(np.median(np.ptp(periods, axis=1)))
+
+
+def time_at_limit(spec: dict[str, Any], data: Arrays) -> float:
+    """Time (s) the signal spends at (within 1e-9 of) ``lower`` or ``upper`` over the window."""
+    t, y, _ = _signals(spec, data)
+    lo, hi = float(spec.get("lower", -math.inf)), float(spec.get("upper", math.inf))
+    dt = np.diff(t, append=t[-1])
+    return float(np.sum(dt[(y <= lo + 1e-9) | (y >= hi - 1e-9)]))
+
+
 KINDS: dict[str, Callable[[dict[str, Any], Arrays], float]] = {
     "settling_time": settling_time,
     "overshoot": overshoot,
@@ -164,6 +191,9 @@ KINDS: dict[str, Callable[[dict[str, Any], Arrays], float]] = {
     "violations": violations,
     "correlation": correlation,
     "saturated_fraction": saturated_fraction,
+    "time_at_limit": time_at_limit,
+    "range": value_range,
+    "ripple": ripple,
     "total_variation": total_variation,
 }
 
@@ -191,6 +221,11 @@ def compute_metrics(specs: list[dict[str, Any]], data: Arrays) -> dict[str, floa
             raise MetricError(f"metric '{name}' needs a signal")
         values[name] = fn(spec, data)
     return values
+
+
+def criteria_for_case(criteria: list[dict[str, Any]], case: str | None) -> list[dict[str, Any]]:
+    """The criteria that apply to one case: those without ``cases`` and those naming it."""
+    return [c for c in criteria if "cases" not in c or case in c["cases"]]
 
 
 def evaluate_criteria(

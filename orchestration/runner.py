@@ -15,6 +15,7 @@ from kneecosim.orchestration.metrics import (
     KINDS,
     MetricError,
     compute_metrics,
+    criteria_for_case,
     evaluate_criteria,
 )
 from kneecosim.orchestration.recorder import Recorder, write_summary
@@ -166,7 +167,8 @@ def run_single(
         try:
             metrics = compute_metrics(scenario.metrics, data)
             summary["metrics"] = metrics
-            summary["criteria"] = evaluate_criteria(scenario.criteria, metrics)
+            criteria = criteria_for_case(scenario.criteria, None)  # a run outside any case
+            summary["criteria"] = evaluate_criteria(criteria, metrics)
             summary["all_criteria_passed"] = all(c["passed"] for c in summary["criteria"])
         except (MetricError, KeyError, TypeError, ValueError) as exc:
             text = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
@@ -203,11 +205,17 @@ def run_scenario(
             apply_overrides(sc, case.set, where=f"case '{case.name}'")
             apply_overrides(sc, overrides)
             sc.name = f"{scenario.name}/{case.name}"
+            sc.criteria = [  # this case's criteria, as plain (case-independent) ones
+                {k: v for k, v in c.items() if k != "cases"}
+                for c in criteria_for_case(sc.criteria, case.name)
+            ]
             case_summary, data = run_single(
                 sc, out_dir / case.name, resolve_fmu, progress, abandon_hung_steps
             )
             case_summary["case"] = case.name
             case_summary["label"] = case.label
+            case_summary["law"] = case.law
+            case_summary["note"] = case.note
             cases.append(case_summary)
             runs.append((case.label, data))
             if case_summary["status"] == "interrupted":

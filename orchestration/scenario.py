@@ -67,11 +67,18 @@ class Event:
 
 @dataclass
 class Case:
-    """One run of a multi-case scenario: a name and its overrides."""
+    """One run of a multi-case scenario: a name, its overrides and which law it runs.
+
+    ``law``: "paper" (the paper's equations exactly), "extension" (something added) or
+    "hypothesis" (a labelled reconstruction); None for a case that is not a controller's.
+    ``note``: reason and source, required for an extension or a hypothesis.
+    """
 
     name: str
     label: str
     set: dict[str, Any]
+    law: str | None = None
+    note: str = ""
 
 
 @dataclass
@@ -111,6 +118,8 @@ class Scenario:
 
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
+LAWS = ("paper", "extension", "hypothesis")
+CASE_KEYS = {"name", "label", "set", "law", "note"}
 SIMULATION_KEYS = {
     "name",
     "description",
@@ -333,10 +342,29 @@ def scenario_from_dict(data: dict[str, Any], path: Path | None = None) -> Scenar
     for i, c in enumerate(_list(data.get("cases", []), where, "cases")):
         if not isinstance(c, dict) or "name" not in c:
             raise ScenarioError(f"{where}: cases[{i}] needs a name")
+        extra = set(c) - CASE_KEYS
+        if extra:
+            raise ScenarioError(
+                f"{where}: cases[{i}] ('{c['name']}'): unknown key(s) {', '.join(sorted(extra))} "
+                f"(expected {', '.join(sorted(CASE_KEYS))})"
+            )
         overrides = _table(c.get("set", {}), where, f"cases[{i}].set")
         for key in overrides:
             _split_name(key, where, f"cases[{i}] variable")
-        cases.append(Case(str(c["name"]), str(c.get("label", c["name"])), dict(overrides)))
+        law = c.get("law")
+        if law is not None and law not in LAWS:
+            raise ScenarioError(
+                f"{where}: cases[{i}] ('{c['name']}'): law {law!r} is not one of {', '.join(LAWS)}"
+            )
+        note = str(c.get("note", ""))
+        if law in ("extension", "hypothesis") and not note.strip():
+            raise ScenarioError(
+                f"{where}: cases[{i}] ('{c['name']}'): law = \"{law}\" needs a note "
+                "(its reason and source)"
+            )
+        cases.append(
+            Case(str(c["name"]), str(c.get("label", c["name"])), dict(overrides), law, note)
+        )
 
     order = sim.get("order")
     if order is not None:

@@ -84,6 +84,7 @@ from typing import Any
 import numpy as np
 import tomllib
 
+from kneecosim.orchestration.metrics import criteria_for_case
 from kneecosim.orchestration.scenario import (
     Scenario,
     ScenarioError,
@@ -785,11 +786,10 @@ def run_sweep(
     spec = load_sweep(sweep_file)
     base = load_scenario(spec.base)
     base.path = spec.base
-    if base.cases:
-        raise ScenarioError(
-            f"{spec.path}: the base {spec.base.name} has [[cases]]; a sweep makes its own cases "
-            "(vary the cases' settings with a values parameter instead)"
-        )
+    # A sweep makes its own cases: it runs the base's components as written (the paper-law
+    # default), not the base's [[cases]], and only the criteria that are not case-specific.
+    base.cases = []
+    base.criteria = criteria_for_case(base.criteria, None)
     if spec.stop_time is not None:
         if spec.stop_time <= base.start_time:
             raise ScenarioError(f"{spec.path}: stop_time must be after the base start time")

@@ -23,3 +23,21 @@ def run_named(name: str, resolve, **overrides: Any) -> tuple[dict, dict]:
 def failed_criteria(summary: dict) -> list[str]:
     """'label: value' of every criterion the run did not pass."""
     return [f"{c['label']}: {c['value']}" for c in summary["criteria"] if not c["passed"]]
+
+
+def run_case(name: str, case: str, resolve, **overrides: Any) -> tuple[dict, dict]:
+    """Run one named [[cases]] entry of scenarios/<name>.toml (its overrides and criteria)."""
+    from kneecosim.orchestration.metrics import criteria_for_case
+
+    scenario = load_scenario(SCENARIOS / f"{name}.toml")
+    chosen = [c for c in scenario.cases if c.name == case]
+    assert chosen, f"{name}.toml has no case '{case}'"
+    apply_overrides(scenario, chosen[0].set)
+    apply_overrides(scenario, overrides)
+    scenario.criteria = [
+        {k: v for k, v in c.items() if k != "cases"}
+        for c in criteria_for_case(scenario.criteria, case)
+    ]
+    summary, data = run_single(scenario, None, resolve)
+    assert summary["status"] == "ok", summary["message"]
+    return summary, data

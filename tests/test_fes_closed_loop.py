@@ -13,7 +13,7 @@ from kneecosim.models.demar import DemarMuscle, pulse_width_for
 from kneecosim.models.fes_closed_loop import simulate_fes
 from kneecosim.models.iofl import SimplifiedCoefficients
 from kneecosim.models.observer import KneeMuscleEkf
-from kneecosim.models.parameters import FES_HEALTHY
+from kneecosim.models.parameters import DEFAULT_OBSERVER, FES_HEALTHY
 from kneecosim.models.reference import (
     Reference,
     sinusoid_reference,
@@ -136,12 +136,20 @@ def _plant(case):
 @pytest.mark.parametrize("use_observer", [False, True], ids=["true_state", "observer"])
 @pytest.mark.parametrize("case", list(MISMATCH))
 def test_parameter_mismatch_fig16(case, use_observer):
-    """Plant 20 % off the controller's model (shank mass, centre of gravity, J, B)."""
-    r = simulate_fes(
-        mode="mpc", use_observer=use_observer, plant_knee=_plant(case), controller_knee=FES_HEALTHY
-    )
+    """Plant 20 % off the controller's model (shank mass, centre of gravity, J, B).
+
+    J and B do not change the steady state: the paper's law settles at 45 deg. A gravity
+    mismatch leaves the paper's law (no integral action) a steady offset, which the labelled
+    offset-free extension removes."""
+    gravity = case.startswith(("mass", "lc"))
+    kw = dict(mode="mpc", use_observer=use_observer, plant_knee=_plant(case))
+    r = simulate_fes(controller_knee=FES_HEALTHY, offset_free=gravity, **kw)
     _check_bounds(r)
     assert np.all(np.abs(_deg(r)[r["t"] >= 8.0] - TARGET) < 2.0)
+    if gravity and not use_observer:
+        paper = simulate_fes(controller_knee=FES_HEALTHY, offset_free=False, **kw)
+        assert abs(_deg(paper)[-1] - TARGET) > 2.0  # stable, but off: eq. (16)-(20) as written
+        assert np.ptp(_deg(paper)[paper["t"] >= 8.0]) < 0.5
 
 
 # --- references ------------------------------------------------------------------------------
@@ -191,7 +199,7 @@ def test_sinusoid_tracking_within_bounds_fig17():
 def test_observer_tracks_simplified_plant_from_angle_only():
     """Open loop on the simplified muscle: the EKF recovers Kc, Fc and phi' from phi."""
     c = SimplifiedCoefficients.from_params(FES_HEALTHY)
-    ekf = KneeMuscleEkf(c)
+    ekf = KneeMuscleEkf(c, replace(DEFAULT_OBSERVER, estimate_disturbance=True))
     ekf.reset(math.pi / 2)
     muscle = DemarMuscle("simplified")
     from kneecosim.models import knee

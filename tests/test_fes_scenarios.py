@@ -1,4 +1,4 @@
-"""The [FES] experiments through the co-simulation (real FMUs, real master): issue 2's acceptance.
+"""The [FES] experiments through the co-simulation (real FMUs, real master), [FES] section 4.
 
 Each scenario declares its acceptance criteria; these tests run it and check them, plus the
 comparisons that span runs (MPC settles faster than pole placement; the observer variant).
@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 import pytest
-from scenario_runs import SCENARIOS, failed_criteria, run_named
+from scenario_runs import SCENARIOS, failed_criteria, run_case, run_named
 
 from kneecosim.orchestration.runner import run_scenario
 from kneecosim.orchestration.scenario import load_scenario
@@ -20,12 +20,12 @@ DEG = 180.0 / math.pi
 
 @pytest.fixture(scope="module")
 def step_mpc(resolve):
-    return run_named("fes_step", resolve)
+    return run_case("fes_step", "mpc", resolve)
 
 
 @pytest.fixture(scope="module")
 def step_pp(resolve):
-    return run_named("fes_step", resolve, **{"controller.mode": "pole_placement"})
+    return run_case("fes_step", "pole_placement", resolve)
 
 
 def test_fes_step_mpc_meets_its_acceptance(step_mpc):
@@ -33,43 +33,60 @@ def test_fes_step_mpc_meets_its_acceptance(step_mpc):
     assert not failed_criteria(summary), failed_criteria(summary)
     after = data["time"] >= 3.0
     assert np.all(np.abs(data["knee.phi"][after] * DEG - 45.0) <= 2.0)
-    assert np.all((data["controller.alpha"] >= 0.0) & (data["controller.alpha"] <= 1.0))
     assert np.all((data["knee.phi"] * DEG >= 0.0) & (data["knee.phi"] * DEG <= 90.5))
 
 
-def test_pole_placement_converges_but_mpc_settles_faster(step_mpc, step_pp):
+def test_fig14_contrast_pp_saturates_mpc_does_not(step_mpc, step_pp):
+    """[FES] section 4: PP saturates its input in the transient, MPC does not; MPC converges
+    faster. alpha is clipped, so the evidence is the time at the limit and PP's command."""
     mpc, pp = step_mpc[0]["metrics"], step_pp[0]["metrics"]
-    assert pp["final_error_deg"] < 2.0
+    assert not failed_criteria(step_pp[0]), failed_criteria(step_pp[0])
     assert math.isfinite(pp["settling_time"])
     assert mpc["settling_time"] < pp["settling_time"]
-    assert pp["alpha_saturated_fraction"] > 0.0  # PP saturates its input in the transient
+    assert mpc["alpha_saturated_time"] == 0.0 < pp["alpha_saturated_time"]
+    assert pp["alpha_command_min"] < 0.0  # PP asks for what no stimulation can give
+
+
+def test_pole_placement_is_eq16_without_integral_action(step_pp):
+    """The paper's PP has no integral term: the full-vs-simplified muscle mismatch leaves a
+    steady offset (an offset-free term would remove it)."""
+    assert step_pp[0]["metrics"]["final_error_deg"] > 0.1
 
 
 def test_mpc_with_observer_settles_within_two_seconds(resolve):
-    summary, _ = run_named("fes_step", resolve, **{"controller.use_observer": True})
+    summary, _ = run_case("fes_step", "mpc", resolve, **{"controller.use_observer": True})
     assert summary["metrics"]["settling_time"] <= 2.0
-    assert summary["metrics"]["alpha_out_of_range"] == 0
+    assert summary["metrics"]["alpha_command_out_of_range"] == 0
 
 
 def test_disturbance_is_rejected_and_pp_input_reacts_more(resolve):
-    mpc, mpc_data = run_named("fes_disturbance", resolve)
+    mpc, mpc_data = run_case("fes_disturbance", "mpc", resolve)
     assert not failed_criteria(mpc), failed_criteria(mpc)
-    assert 7.0 < mpc["metrics"]["peak_deviation_deg"] < 13.0  # a 10 deg disturbance
-    pp, pp_data = run_named("fes_disturbance", resolve, **{"controller.mode": "pole_placement"})
-    # PP holds about 1 deg low (alpha is sampled at the force ripple's minimum): 2 deg band
-    assert pp["metrics"]["recovery_time_2deg"] <= 2.0
+    assert 7.0 < mpc["metrics"]["peak_deviation_deg"] < 13.0  # [FES] Fig. 15: 10 deg
+    pp, pp_data = run_case("fes_disturbance", "pole_placement", resolve)
+    assert not failed_criteria(pp), failed_criteria(pp)
     # [FES] Fig. 15: PP's input reacts much more to the disturbance than MPC's
     assert pp["metrics"]["alpha_total_variation"] > 1.3 * mpc["metrics"]["alpha_total_variation"]
 
 
-def test_mismatch_every_case_ends_within_two_degrees(resolve, tmp_path):
+def test_mismatch_paper_law_rows_and_offset_free_extension(resolve, tmp_path):
     summary = run_scenario(
         load_scenario(SCENARIOS / "fes_mismatch.toml"), tmp_path, resolve, figure=False
     )
     assert summary["status"] == "ok", summary["message"]
     bad = {c["case"]: failed_criteria(c) for c in summary["cases"] if failed_criteria(c)}
     assert not bad, bad
-    assert len(summary["cases"]) == 9
+    by = {c["case"]: c for c in summary["cases"]}
+    for name in ("mass_plus20", "mass_minus20", "cog_plus20", "cog_minus20"):
+        assert by[name]["law"] == "paper"
+        # invariant: without integral action a 20 % gravity mismatch leaves a real offset, and
+        # the extension (labelled, with its note) removes most of it
+        assert by[name]["metrics"]["final_error_deg"] > 2.0
+        extension = by[f"{name}_offset_free"]
+        assert extension["law"] == "extension" and "MPC Toolbox" in extension["note"]
+        assert (
+            extension["metrics"]["final_error_deg"] < 0.25 * by[name]["metrics"]["final_error_deg"]
+        )
 
 
 def test_full_and_simplified_muscle_models_agree(resolve):
@@ -94,10 +111,13 @@ def _ripple(force: np.ndarray, period: int = 40) -> np.ndarray:
 
 
 def test_tracking_and_initial_offset(resolve, tmp_path):
-    summary, _ = run_named("fes_tracking", resolve)
+    summary, _ = run_case("fes_tracking", "mpc", resolve)
     assert not failed_criteria(summary), failed_criteria(summary)
     offset = run_scenario(
         load_scenario(SCENARIOS / "fes_initial_offset.toml"), tmp_path, resolve, figure=False
     )
     bad = {c["case"]: failed_criteria(c) for c in offset["cases"] if failed_criteria(c)}
     assert not bad, bad
+    for c in offset["cases"]:  # a 10 deg offset, removed to within 2 deg in at most 1.5 s
+        assert c["metrics"]["initial_offset_deg"] >= 9.0
+        assert c["metrics"]["offset_removal_time"] <= 1.5

@@ -178,11 +178,14 @@ def test_alpha_in_bounds_for_extreme_states(mode):
         assert 0.0 <= cmd.pulse_width <= DEFAULT_STIMULATION.pw_max
         if mode == "mpc":  # the MPC's v is inside the bounds that alpha in [0, 1] allows
             v_lo, v_hi = v_bounds(x, C)
-            shift = C.a8 * law.bias_estimator.d  # the offset-free bias moves both bounds
+            bias = law.bias_estimator.d if law.bias_estimator is not None else 0.0
+            shift = C.a8 * bias  # the offset-free bias (an extension) moves both bounds
             assert v_lo + shift - 1e-6 <= cmd.v <= v_hi + shift + 1e-6
             alpha_v = linearising_input(x, cmd.v - shift, C)
             assert -1e-9 <= alpha_v <= 1.0 + 1e-9
             assert cmd.alpha == pytest.approx(min(1.0, max(0.0, alpha_v)), abs=1e-9)
+            # the MPC plans inside the input bounds: its command needs no clipping
+            assert -1e-6 <= cmd.alpha_command <= 1.0 + 1e-6
 
 
 BAD_INPUTS = [

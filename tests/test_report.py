@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from kneecosim.orchestration.cli import main
+from kneecosim.orchestration.metrics import criteria_for_case
 from kneecosim.orchestration.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parent.parent
@@ -103,23 +104,27 @@ def test_every_criterion_has_a_value_and_a_mark(report):
         if value.startswith("not measured"):  # only a failed run leaves a criterion unmeasured
             assert code != 0 and mark == "FAIL", key
     # every [[criteria]] of the scenarios run, under the run's name
-    for run, scenario in (("fes_step_mpc", "fes_step"), ("aan_passive", "aan_passive")):
-        for crit in load_scenario(REPO / "scenarios" / f"{scenario}.toml").criteria:
-            assert f"{run}.{crit['metric']}" in criteria
-    # the cross-run comparisons and the benchmark targets of issue 2
+    runs = (("fes_step_mpc", "fes_step", "mpc"), ("aan_passive", "aan_passive", "realistic"))
+    for run, scenario, case in runs:
+        sc = load_scenario(REPO / "scenarios" / f"{scenario}.toml")
+        for crit in criteria_for_case(sc.criteria, case):
+            assert f"{run}/{case}.{crit['metric']}" in criteria
+    # the cross-run comparisons and the benchmark targets
     for key in (
         "fes_step.pp_converges",
         "fes_step.mpc_faster",
         "fes_step.pp_saturates",
+        "fes_step.mpc_does_not_saturate",
         "fes_step.solve_median",
         "fes_step.wall_time",
     ):
         assert key in criteria
     # the report is a view: its values are the runs' own summary.json values
     summary = json.loads((out / "runs" / "fes_step_mpc" / "summary.json").read_text())
-    shown = float(criteria["fes_step_mpc.settling_time"][0])
+    summary = summary["cases"][0]
+    shown = float(criteria["fes_step_mpc/mpc.settling_time"][0])
     assert shown == pytest.approx(summary["metrics"]["settling_time"], rel=1e-3)
-    pp = json.loads((out / "runs" / "fes_step_pp" / "summary.json").read_text())
+    pp = json.loads((out / "runs" / "fes_step_pp" / "summary.json").read_text())["cases"][0]
     faster = summary["metrics"]["settling_time"] < pp["metrics"]["settling_time"]
     assert criteria["fes_step.mpc_faster"][1] == ("PASS" if faster else "FAIL")
 
@@ -133,7 +138,7 @@ def test_acceptance_lists_parameters_and_versions(report):
         "under 2 s of wall time",
         "1.3 x",
         "3 x faster than real time",
-        "RMS tracking error under 1.0 deg",
+        "RMS tracking error within 0.35-1.4 deg",
         "correlation above 0.9",
         "eq. (11)",
     ):

@@ -1,0 +1,132 @@
+"""Every acceptance criterion of every scenario can fail, none sits on a clipped output, every
+controller case says which law it runs, and no source names an internal issue number.
+
+A criterion that cannot fail proves nothing: for each one a synthetic recording is searched
+(constants, NaN, steps, oscillations, offsets from the reference) until the scenario's own
+metric evaluator (orchestration.metrics) marks it FAIL.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kneecosim.orchestration.metrics import compute_metrics, evaluate_criteria
+from kneecosim.orchestration.scenario import load_scenario
+
+SCENARIOS = sorted((Path(__file__).resolve().parent.parent / "scenarios").glob("*.toml"))
+# Outputs limited before they leave their FMU: a bound criterion on them holds by construction.
+CLIPPED_OUTPUTS = {
+    ("FesController", "alpha"),  # clipped to [0, 1] (models/fes_controller.py)
+    ("FesController", "pulse_width"),  # inverse recruitment of the clipped alpha
+    ("OrthosisController", "tau_e"),  # clipped to +-tau_max (models/aan.py)
+    ("Stimulator", "alpha"),
+}
+BOUND_KINDS = {"violations", "max", "min", "max_abs"}
+
+
+def _criteria():
+    for path in SCENARIOS:
+        scenario = load_scenario(path)
+        for i, crit in enumerate(scenario.criteria):
+            yield pytest.param(scenario, crit, id=f"{path.stem}[{i}]{crit['metric']}")
+
+
+def _columns(metrics: list[dict]) -> set[str]:
+    cols = set()
+    for m in metrics:
+        cols.update(m[k] for k in ("signal", "reference") if k in m)
+    return cols
+
+
+def _candidates(t: np.ndarray) -> list[np.ndarray]:
+    """Signals that push any generic metric to an extreme one way or the other."""
+    out = [np.full_like(t, c) for c in (-1e6, -1.0, 0.0, 0.5, 1.0, 1e6)]
+    out.append(np.full_like(t, np.nan))
+    out += [1e3 * np.sin(2 * np.pi * 25.0 * t), 1e3 * t, -1e3 * t, np.where(t < t[-1] / 2, 1e3, 0)]
+    out += [np.sin(t), -np.sin(t)]
+    return out
+
+
+@pytest.mark.parametrize(("scenario", "crit"), list(_criteria()))
+def test_every_criterion_can_fail(scenario, crit):
+    t = np.arange(0.0, scenario.stop_time + 1e-9, 0.01)
+    specs = scenario.metrics
+    target = next(m for m in specs if m["name"] == crit["metric"])
+    deps = [target]
+    if target["kind"] == "ratio":
+        deps = [m for m in specs if m["name"] in (target["numerator"], target["denominator"])]
+    base = {c: np.sin(t) for c in _columns(specs)}
+    varied = sorted({m["signal"] for m in deps} | {m.get("reference", "") for m in deps} - {""})
+    for column in varied:
+        for signal in _candidates(t):
+            data = {"time": t, **base, column: signal}
+            try:
+                values = compute_metrics(specs, data)
+            except Exception:  # noqa: BLE001 - a candidate the metric rejects is no evidence
+                continue
+            if not evaluate_criteria([crit], values)[0]["passed"]:
+                return
+    pytest.fail(f"no recording makes '{crit.get('label', crit['metric'])}' fail")
+
+
+@pytest.mark.parametrize(("scenario", "crit"), list(_criteria()))
+def test_no_criterion_on_a_clipped_output(scenario, crit):
+    metric = next(m for m in scenario.metrics if m["name"] == crit["metric"])
+    if metric["kind"] not in BOUND_KINDS:
+        return
+    instance, variable = metric["signal"].split(".", 1)
+    fmu = scenario.components[instance].fmu
+    assert (fmu, variable) not in CLIPPED_OUTPUTS, (
+        f"{crit['metric']} bounds {fmu}.{variable}, which is clipped before output: use the "
+        "command before the limit or the time at the limit"
+    )
+
+
+CONTROLLERS = {"FesController", "OrthosisController"}
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+def test_controller_cases_state_their_law(path):
+    scenario = load_scenario(path)
+    if not any(c.fmu in CONTROLLERS for c in scenario.components.values()):
+        assert not scenario.cases or all(c.law is None for c in scenario.cases)
+        return
+    assert scenario.cases, "a controller scenario lists its cases with their law"
+    assert all(c.law in ("paper", "extension", "hypothesis") for c in scenario.cases)
+    assert any(c.law == "paper" for c in scenario.cases), "the paper's law runs by default"
+    for c in scenario.cases:
+        if c.law != "paper":
+            assert len(c.note) > 40, f"case {c.name}: an {c.law} needs its reason and source"
+        # the paper's law means the controller's defaults: no offset-free term switched on
+        assert c.law != "paper" or not c.set.get("controller.offset_free", False), c.name
+    names = {c.name for c in scenario.cases}
+    for crit in scenario.criteria:
+        assert set(crit.get("cases", names)) <= names, crit
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+def test_no_internal_issue_numbers_in_sources(path):
+    scenario = load_scenario(path)
+    texts = [str(c.get(k, "")) for c in scenario.criteria for k in ("source", "label")]
+    texts += [c.note for c in scenario.cases] + [c.label for c in scenario.cases]
+    for text in texts:
+        assert not re.search(r"\bissues? \d", text, re.I), text
+
+
+def test_parallel_axis_preset_is_the_knee_axis_inertia():
+    """[FES] Table 3: I < m l_c^2, so I is about the centre of mass; about the knee
+    I + m l_c^2 = 0.353 kg m^2 (docs/physics.md section 1; De Leva: 0.36)."""
+    from kneecosim.models.parameters import FES_HEALTHY, FES_HEALTHY_KNEE_AXIS
+
+    assert FES_HEALTHY.J < 4.8852 * 0.1946**2
+    assert FES_HEALTHY_KNEE_AXIS.J == pytest.approx(0.353, abs=5e-4)
+    assert abs(FES_HEALTHY_KNEE_AXIS.J - 0.36) / 0.36 < 0.03
+    step = load_scenario(Path(__file__).resolve().parent.parent / "scenarios" / "fes_step.toml")
+    case = next(c for c in step.cases if c.name == "parallel_axis")
+    assert case.set["knee.J"] == case.set["controller.J"] == pytest.approx(FES_HEALTHY_KNEE_AXIS.J)
+    assert math.isclose(FES_HEALTHY_KNEE_AXIS.tau_g, FES_HEALTHY.tau_g)
