@@ -303,7 +303,7 @@ def finite(*values: float) -> bool:
 
 
 def knee_parameter_vars(knee: Any, role: str = "") -> tuple[Var, ...]:
-    """J, tau_g, B, K, phi_r of MODELS.md 1 as parameters with ``knee``'s values; ``role`` starts
+    """J, tau_g, B, K, phi_r (docs/physics.md §1), with ``knee``'s values; ``role`` starts
     each description (e.g. "Model: " for a controller's model of the subject)."""
 
     def text(what: str) -> str:

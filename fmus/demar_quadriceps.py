@@ -1,4 +1,4 @@
-"""DemarQuadriceps FMU: the electrically stimulated quadriceps of MODELS.md 2 ([FES] eqs. 4, 8)."""
+"""DemarQuadriceps FMU: the stimulated quadriceps of docs/physics.md §2 ([FES] eqs. 4, 8)."""
 
 from __future__ import annotations
 

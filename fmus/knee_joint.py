@@ -1,4 +1,4 @@
-"""KneeJoint FMU: the shank pendulum of MODELS.md section 1, stepped with RK4."""
+"""KneeJoint FMU: the shank pendulum of docs/physics.md §1, stepped with RK4."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ _P = FES_HEALTHY
 class KneeJoint(BlockAdapter):
     MODEL_DESCRIPTION = (
         "Knee joint plant J phi'' = tau_g cos(phi) - B phi' - K (phi - phi_r) - tau_ext with hard "
-        "stops (MODELS.md 1). phi is knee flexion (0 = full extension); torques are "
+        "stops (docs/physics.md §1). phi is knee flexion (0 = full extension); torques are "
         "extension-positive. Defaults: [FES] healthy subject (Tables 3-4)."
     )
     VARIABLES = (

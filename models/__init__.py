@@ -1,1 +1,1 @@
-"""Physics and control laws of kneecosim (no FMI here). Equations cite ../shared/MODELS.md."""
+"""Physics and control laws of kneecosim (no FMI here). Equations cite docs/physics.md."""

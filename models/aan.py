@@ -1,6 +1,6 @@
-"""Assistance-as-needed passivity-based orthosis control, [AAN] eqs. (10)-(11), MODELS.md 5.
+"""Assistance-as-needed passivity-based orthosis control, [AAN] eqs. (10)-(11), docs/physics.md §5.
 
-Written in [AAN]'s own angle theta (extension positive) and converted with MODELS.md 0:
+Written in [AAN]'s own angle theta (extension positive) and converted with docs/physics.md §0:
 theta = -phi, theta_r = -phi_r. Torques need no conversion: [AAN]'s tau_e, tau_h act along
 +theta, i.e. they are extension-positive like the plant's ``tau_ext``.
 
@@ -108,7 +108,7 @@ class AanController:
         inputs = (dt, phi, dphi, phi_d, dphi_d, ddphi_d, tau_h, tau_hd)
         if not all(math.isfinite(v) for v in inputs) or dt <= 0.0:
             return self._fault()
-        # MODELS.md 0: theta = -phi.
+        # docs/physics.md §0: theta = -phi.
         theta, dtheta = -phi, -dphi
         theta_d, dtheta_d, ddtheta_d = -phi_d, -dphi_d, -ddphi_d
         e = theta - theta_d

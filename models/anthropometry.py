@@ -1,4 +1,4 @@
-"""Shank and foot inertial parameters from De Leva (1996), for the knee pendulum (MODELS.md 1, 6).
+"""Shank and foot inertia from De Leva (1996), for the knee pendulum (docs/physics.md §1, §6).
 
 Source: P. de Leva, *Adjustments to Zatsiorsky-Seluyanov's segment inertia parameters*,
 J. Biomech. 29(9):1223-1230, 1996, **Table 4** (adjusted parameters, young adult Caucasians):
@@ -83,7 +83,7 @@ class ShankFootInertia:
 
     @property
     def tau_g(self) -> float:
-        """Gravity torque amplitude m g l_c, N m (MODELS.md 1)."""
+        """Gravity torque amplitude m g l_c, N m (docs/physics.md §1)."""
         return self.mass * G * self.com_distance
 
 

@@ -1,4 +1,4 @@
-"""DEMAR quadriceps under electrical stimulation, MODELS.md section 2 ([FES] eqs. 1, 4, 8, 10).
+"""DEMAR quadriceps under electrical stimulation, docs/physics.md §2 ([FES] eqs. 1, 4, 8, 10).
 
 Contents: quadriceps geometry and force-length (eqs. 1, 10), recruitment curve alpha(PW) and its
 inverse, the pulse-driven chemical control u_ch(t), the full Bestel-Sorine/DEMAR model (eq. 4),
@@ -33,19 +33,19 @@ DPHI_INPUT_LIMIT = 100.0  # rad/s
 # Geometry and force-length, eqs. (1) and (10)
 # --------------------------------------------------------------------------------------
 def quadriceps_length(phi: float, geom: QuadricepsGeometry = DEFAULT_GEOMETRY) -> float:
-    """Quadriceps length L_q(phi) (m), [FES] eq. (1); MODELS.md 2."""
+    """Quadriceps length L_q(phi) (m), [FES] eq. (1); docs/physics.md §2."""
     return (
         math.sqrt(geom.L0**2 - geom.r_p**2) + geom.r_p * phi + math.sqrt(geom.L_iq**2 - geom.r_p**2)
     )
 
 
 def rest_length(geom: QuadricepsGeometry = DEFAULT_GEOMETRY) -> float:
-    """L_q0 = L_q(pi/2), the quadriceps length at the hanging rest position (MODELS.md 2)."""
+    """L_q0 = L_q(pi/2), the quadriceps length at the hanging rest position (docs/physics.md §2)."""
     return quadriceps_length(math.pi / 2, geom)
 
 
 def force_length(phi: float, geom: QuadricepsGeometry = DEFAULT_GEOMETRY) -> float:
-    """F(phi) = exp(-((L_q(phi)/L_q0 - 1)/b_l)^2), [FES] eq. (10); MODELS.md 2."""
+    """F(phi) = exp(-((L_q(phi)/L_q0 - 1)/b_l)^2), [FES] eq. (10); docs/physics.md §2."""
     rel = (quadriceps_length(phi, geom) / rest_length(geom) - 1.0) / geom.b_l
     return math.exp(-rel * rel)
 
@@ -53,7 +53,7 @@ def force_length(phi: float, geom: QuadricepsGeometry = DEFAULT_GEOMETRY) -> flo
 def muscle_rest_length(
     demar: DemarParams = DEFAULT_DEMAR, geom: QuadricepsGeometry = DEFAULT_GEOMETRY
 ) -> float:
-    """L_m0 of eq. (4): DemarParams.L_m0, or L_q(pi/2) when None (MODELS.md 2)."""
+    """L_m0 of eq. (4): DemarParams.L_m0, or L_q(pi/2) when None (docs/physics.md §2)."""
     return rest_length(geom) if demar.L_m0 is None else demar.L_m0
 
 
@@ -65,7 +65,7 @@ def _logistic(pw: float, stim: StimulationParams) -> float:
 
 
 def recruitment(pw: float, stim: StimulationParams = DEFAULT_STIMULATION) -> float:
-    """Recruited fraction alpha in [0, 1] for pulse width pw (s) (MODELS.md 2, chosen shape).
+    """Recruited fraction alpha in [0, 1] for pulse width pw (s) (docs/physics.md §2, chosen shape).
 
     alpha = (s(pw) - s(pw_threshold)) / (s(pw_max) - s(pw_threshold)) with s the logistic of
     midpoint pw_half and width pw_slope: 0 up to the threshold, 1 from pw_max on, strictly
@@ -99,7 +99,7 @@ def pulse_width_for(alpha: float, stim: StimulationParams = DEFAULT_STIMULATION)
 
 
 # --------------------------------------------------------------------------------------
-# Chemical control generator (chosen shape, MODELS.md 2)
+# Chemical control generator (chosen shape, docs/physics.md §2)
 # --------------------------------------------------------------------------------------
 def chemical_control(
     t: float, demar: DemarParams = DEFAULT_DEMAR, stim: StimulationParams = DEFAULT_STIMULATION
@@ -117,7 +117,7 @@ def chemical_control(
 def pulse_average_rate(
     demar: DemarParams = DEFAULT_DEMAR, stim: StimulationParams = DEFAULT_STIMULATION
 ) -> float:
-    """Mean |u_ch| over a pulse period, d*U_c + (1-d)*U_r with d = T_c*f (MODELS.md 2)."""
+    """Mean |u_ch| over a pulse period, d*U_c + (1-d)*U_r with d = T_c*f (docs/physics.md §2)."""
     d = demar.T_c * stim.frequency
     return d * demar.U_c + (1.0 - d) * demar.U_r
 
@@ -134,7 +134,7 @@ def full_model_rhs(
     demar: DemarParams = DEFAULT_DEMAR,
     L_m0: float | None = None,
 ) -> tuple[float, float, float]:
-    """(Kc', Fc', s_v) of the full DEMAR model, [FES] eq. (4); MODELS.md 2.
+    """(Kc', Fc', s_v) of the full DEMAR model, [FES] eq. (4); docs/physics.md §2.
 
     ``alpha_F`` = alpha*F(phi) (recruitment scaled by force-length), ``E_dot`` = r_p*phi'/L_m0.
     Uses Km_full, Fm_full. s_v = sign(Ec') chosen consistently: substituting Fc' into
@@ -209,11 +209,11 @@ MUSCLE_MODELS = ("full", "simplified")
 
 
 class DemarMuscle:
-    """Quadriceps force from pulse width and knee motion (MODELS.md 2), stepped by ``step``.
+    """Quadriceps force from pulse width and knee motion (docs/physics.md §2), stepped by ``step``.
 
     model="full": eq. (4) driven by the pulse train (alpha sampled at each pulse and held,
     u_ch from ``chemical_control``). model="simplified": eq. (8) with alpha = recruitment(pw).
-    Torque is extension-positive (MODELS.md 0): r_p * Fc.
+    Torque is extension-positive (docs/physics.md §0): r_p * Fc.
     """
 
     def __init__(

@@ -1,4 +1,4 @@
-"""EMG processing of [AAN] section III (MODELS.md 4): high-pass, rectification, low-pass, / MVC.
+"""EMG processing of [AAN] section III (docs/physics.md §4): high-pass, rectify, low-pass, / MVC.
 
 Raw EMG -> 4th-order Butterworth high-pass at 30 Hz (movement artefact) -> full-wave
 rectification -> Butterworth low-pass at 2 Hz (order chosen 2, ``EmgFilterParams``) -> (env -
@@ -108,7 +108,7 @@ def _biquads(v: float, sections: list, states: list, ch: int) -> float:
 
 
 class EmgPipeline:
-    """Causal streaming EMG -> c(t) for ``n_channels`` channels (MODELS.md 4, [AAN] III)."""
+    """Causal streaming EMG -> c(t) for ``n_channels`` channels (docs/physics.md §4, [AAN] III)."""
 
     def __init__(
         self,

@@ -1,4 +1,4 @@
-"""Real-time EMG-driven knee torque estimate, [AAN] Fig. 1 and section II.A (MODELS.md 4).
+"""Real-time EMG-driven knee torque estimate, [AAN] Fig. 1 and section II.A (docs/physics.md §4).
 
 raw EMG channels -> causal ``EmgPipeline`` -> c per channel -> c per muscle through a
 configurable channel-to-muscle map -> activation, eq. (5) (exact step) -> Hill muscles, eqs. (4),
@@ -23,9 +23,9 @@ from kneecosim.models.parameters import (
     HillMuscleParams,
 )
 
-# [AAN] 4 channels (RF; VL; SM/ST; BL/BS); VM and VI read the VL channel (MODELS.md 4, chosen).
+# [AAN] 4 channels (RF; VL; SM/ST; BL/BS); VM, VI read the VL channel (docs/physics.md §4, chosen).
 AAN_CHANNEL_MAP: tuple[int, ...] = (0, 1, 1, 1, 2, 2, 3, 3)
-# UCI data set channels (RF, BF, VM, ST), MODELS.md 4b: vasti read VM, SM reads ST, BL/BS read BF.
+# UCI data set channels (RF, BF, VM, ST), docs/physics.md §4b: vasti read VM, SM ST, BL/BS BF.
 UCI_CHANNEL_MAP: tuple[int, ...] = (0, 2, 2, 2, 3, 3, 1, 1)
 
 

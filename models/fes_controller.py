@@ -1,6 +1,6 @@
 """[FES] stimulation controller: IOFL + MPC or pole placement, with an optional observer.
 
-MODELS.md 3: the linearising law (iofl) turns the simplified knee-muscle model into y''' = v;
+docs/physics.md §3: the linearising law (iofl) turns the simplified knee-muscle model into y''' = v;
 MPC (eqs. 19-20, mpc.ChainMpc) or pole placement (eqs. 16-18) chooses v; alpha = the linearising
 input clipped to [0, 1]; the pulse width inverts the recruitment curve. Fail-safe: any invalid
 input gives alpha = 0, pulse width 0 and fault = True.

@@ -1,12 +1,12 @@
-"""Knee muscle-tendon geometry of the 8 [AAN] muscles, MODELS.md section 4a.
+"""Knee muscle-tendon geometry of the 8 [AAN] muscles, docs/physics.md §4a.
 
 Provenance: OpenSim's public gait2392 model (``gait2392_thelen2003muscle.osim``, Delp et al. 1990
 lineage, opensim-models collection), fitted with OpenSim 4.6: ``Muscle.getLength`` over knee
 flexion 0..120 deg in 2 deg steps, other coordinates 0, hip flexed 90 deg (``SEATED``, as the
 seated [AAN] subject) or 0 deg (``HIP_STRAIGHT``). Each ``l_mt(phi)`` is a quartic in the flexion
 angle phi (rad), ``l_mt = c0 + c1 phi + c2 phi^2 + c3 phi^3 + c4 phi^4`` (fit RMS < 0.25 mm).
-The moment arm is ``r = d l_mt / d phi`` (MODELS.md 0: quadriceps r > 0, hamstrings r < 0).
-The hip-straight set differs only in c0 of the biarticular RF, SM, ST, BL (MODELS.md 4a).
+The moment arm is ``r = d l_mt / d phi`` (docs/physics.md §0: quadriceps r > 0, hamstrings r < 0).
+The hip-straight set differs only in c0 of the biarticular RF, SM, ST, BL (docs/physics.md §4a).
 ``F_max``, ``l_opt``, ``l_ts`` are gait2392's own values (not [AAN] Table II, which lives in
 ``parameters.py``). Regenerate for a subject-specific model with ``geometry_fit.fit_from_osim``.
 """
@@ -73,7 +73,7 @@ class KneeMuscleGeometry:
         )
 
 
-# MODELS.md 4a table (OpenSim 4.6 fit of gait2392, hip flexed 90 deg).
+# docs/physics.md §4a table (OpenSim 4.6 fit of gait2392, hip flexed 90 deg).
 _SEATED_COEFFS = (
     (0.334656, 0.0457067, 0.0129701, -0.0144925, 0.00306027),  # RF rect_fem_r
     (0.199902, 0.0444171, 0.00631597, -0.00951058, 0.00214136),  # VL vas_lat_r
@@ -94,12 +94,12 @@ SEATED = KneeMuscleGeometry(
     _GAIT2392_F_MAX,
     _GAIT2392_L_OPT,
     _GAIT2392_L_TS,
-    "gait2392 (OpenSim 4.6), hip flexion 90 deg, MODELS.md 4a",
+    "gait2392 (OpenSim 4.6), hip flexion 90 deg, docs/physics.md §4a",
 )
-# MODELS.md 4a: hip at 0 deg changes only the biarticular muscles' c0.
+# docs/physics.md §4a: hip at 0 deg changes only the biarticular muscles' c0.
 HIP_STRAIGHT = SEATED.with_c0(
     {"RF": 0.41043, "SM": 0.41462, "ST": 0.46308, "BL": 0.42022},
-    "gait2392 (OpenSim 4.6), hip flexion 0 deg, MODELS.md 4a",
+    "gait2392 (OpenSim 4.6), hip flexion 0 deg, docs/physics.md §4a",
 )
 
 
@@ -115,12 +115,12 @@ def _powers(phi: float | np.ndarray) -> np.ndarray:
 def muscle_tendon_lengths(
     phi: float | np.ndarray, geometry: KneeMuscleGeometry = SEATED
 ) -> np.ndarray:
-    """l_mt_j(phi) in m (MODELS.md 4a quartic); shape (8,) for scalar phi, (..., 8) otherwise."""
+    """l_mt_j(phi) in m (docs/physics.md §4a quartic); shape (8,) for scalar phi, else (..., 8)."""
     return _powers(phi) @ geometry.coeffs.T
 
 
 def moment_arms(phi: float | np.ndarray, geometry: KneeMuscleGeometry = SEATED) -> np.ndarray:
-    """r_j(phi) = d l_mt_j / d phi in m/rad (MODELS.md 0 sign: quadriceps > 0, hamstrings < 0)."""
+    """r_j(phi) = d l_mt_j / d phi in m/rad (docs/physics.md §0: quadriceps > 0, hamstrings < 0)."""
     return _powers(phi) @ geometry.dcoeffs.T
 
 

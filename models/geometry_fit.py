@@ -1,11 +1,11 @@
-"""Regenerate the MODELS.md 4a knee muscle geometry from an OpenSim model (optional dependency).
+"""Regenerate the docs/physics.md §4a knee muscle geometry from an OpenSim model (optional).
 
 ``pip install opensim`` (4.6 has cp311 wheels). gait2392's ``knee_angle_r`` is negative in
-flexion (range -120..10 deg), so the OpenSim coordinate is set to ``-phi`` (MODELS.md 0).
+flexion (range -120..10 deg), so the OpenSim coordinate is set to ``-phi`` (docs/physics.md §0).
 OpenSim's ``computeMomentArm`` about that coordinate is ``-dL/dq = dL/dphi``, i.e. this project's
 ``r`` (quadriceps positive); ``opensim_moment_arms`` returns it for checks.
 
-Note (measured with OpenSim 4.6 on gait2392): the r column of MODELS.md 4a is OpenSim's
+Note (measured with OpenSim 4.6 on gait2392): the r column of docs/physics.md §4a is OpenSim's
 ``computeMomentArm``; the derivative of the lengths-only quartic misses it by up to 4.2 mm (VI at
 0 deg), because gait2392's knee paths have kinks (via points, patella coupling) near 70-82 and
 112 deg that no quartic follows. ``moment_arm_weight > 0`` fits lengths and moment arms jointly
@@ -102,9 +102,9 @@ def fit_from_osim(
     names: Sequence[str] = MUSCLE_NAMES,
     moment_arm_weight: float = 0.0,
 ) -> KneeMuscleGeometry:
-    """MODELS.md 4a's procedure: sample ``Muscle.getLength`` over the knee range, fit quartics.
+    """docs/physics.md §4a's procedure: sample ``Muscle.getLength`` over the knee range, fit.
 
-    The default (``moment_arm_weight=0``) reproduces MODELS.md 4a's coefficients.
+    The default (``moment_arm_weight=0``) reproduces docs/physics.md §4a's coefficients.
     """
     lo, hi = knee_range_deg
     phi_deg = np.arange(lo, hi + 0.5 * step_deg, step_deg)
@@ -127,10 +127,10 @@ def format_table(
     arm_angles_deg: Sequence[float] = (0.0, 30.0, 60.0, 90.0),
     arms: np.ndarray | None = None,
 ) -> str:
-    """Markdown table in MODELS.md 4a's layout.
+    """Markdown table in docs/physics.md §4a's layout.
 
     The r column is the quartic's derivative (mm) unless ``arms`` (m/rad, shape (angles, n)) is
-    given, e.g. OpenSim's own moment arms from ``sample_osim`` as in MODELS.md 4a.
+    given, e.g. OpenSim's own moment arms from ``sample_osim`` as in docs/physics.md §4a.
     """
     from kneecosim.models.geometry import moment_arms
 

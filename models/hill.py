@@ -1,9 +1,9 @@
-"""Stiff-tendon Hill-type muscles of the knee, [AAN] eqs. (4)-(9) as restated in MODELS.md 4.
+"""Stiff-tendon Hill-type muscles of the knee, [AAN] eqs. (4)-(9) as restated in docs/physics.md §4.
 
 Muscle order RF, VL, VM, VI, SM, ST, BL, BS (``geometry.MUSCLE_NAMES``); all per-muscle arrays
-have 8 entries. Torques are extension-positive (MODELS.md 0): ``tau_j = F_j * r_j``.
+have 8 entries. Torques are extension-positive (docs/physics.md §0): ``tau_j = F_j * r_j``.
 
-Robustness (the code must stay finite for every input, MODELS.md 4a):
+Robustness (the code must stay finite for every input, docs/physics.md §4a):
 - activation or excitation: NaN -> 0, +inf -> 1, then clipped to [0, 1];
 - phi or dphi not finite: no valid kinematics, so every force is 0 (the caller flags the fault;
   ``AanController`` does so from the same NaN);

@@ -1,7 +1,7 @@
-"""Identification procedures of MODELS.md section 6: [FES] pendulum test, [AAN] steps I and II.
+"""Identification procedures of docs/physics.md §6: [FES] pendulum test, [AAN] steps I and II.
 
-All angles are this project's knee flexion phi (rad, MODELS.md 0); torques extension-positive.
-The plant (MODELS.md 1): J phi'' = tau_g cos(phi) - B phi' - K (phi - phi_r) - tau_ext.
+All angles are this project's knee flexion phi (rad, docs/physics.md §0); torques extension-positive
+The plant (docs/physics.md §1): J phi'' = tau_g cos(phi) - B phi' - K (phi - phi_r) - tau_ext.
 
 Filtering ("parallel filtering", Gautier & Poignet 2002, cited by [FES] 2.6.1): the measured
 angle is low-passed by a zero-lag Butterworth filter (the 4th-order design run forward and
@@ -98,7 +98,7 @@ def derivatives(x: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray]:
 def filtered_kinematics(
     phi: np.ndarray, fs: float, cutoff: float, order: int = 4
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Zero-lag filtered angle and its first two derivatives (MODELS.md 6, [AAN] III.B)."""
+    """Zero-lag filtered angle and its first two derivatives (docs/physics.md §6, [AAN] III.B)."""
     phi_f = zero_lag_lowpass(phi, fs, cutoff, order)
     dphi, ddphi = derivatives(phi_f, fs)
     return phi_f, dphi, ddphi
@@ -227,7 +227,7 @@ def identify_pendulum(
     t_start: float | None = None,
     t_end: float | None = None,
 ) -> PendulumResult:
-    """[FES] 2.6.1 pendulum test, MODELS.md 6: with no muscle torque
+    """[FES] 2.6.1 pendulum test, docs/physics.md §6: with no muscle torque
     J phi'' - tau_g cos(phi) = -B phi' - K (phi - phi_r), linear in (B, K).
 
     ``time`` uniform (s), ``phi`` flexion (rad). The window starts ``settings.filter_edge`` /
@@ -358,7 +358,7 @@ def find_static_holds(
 def identify_static(
     holds: Sequence[StaticHold], phi_r: float, tau_g: float | None = None
 ) -> LinearFit:
-    """[AAN] eq. (20) in phi (MODELS.md 0): tau_e = tau_g cos(phi) - K (phi - phi_r) at rest.
+    """[AAN] eq. (20) in phi (docs/physics.md §0): tau_e = tau_g cos(phi) - K (phi - phi_r) at rest.
 
     With ``tau_g`` None both tau_g and K are fitted (needs >= 3 holds at different angles);
     otherwise K alone (>= 2 holds).
@@ -380,7 +380,7 @@ def identify_orthosis(
     tau_g: float | None = None,
     settings: IdentificationSettings = DEFAULT_IDENTIFICATION,
 ) -> OrthosisResult:
-    """[AAN] III.A step I, MODELS.md 6, on one record of angle and orthosis motor torque.
+    """[AAN] III.A step I, docs/physics.md §6, on one record of angle and orthosis motor torque.
 
     Static holds (still for >= ``settings.hold_min_duration``) give K and, unless ``tau_g`` is
     given (e.g. from De Leva + the orthosis' own mass), tau_g too (eq. 20). The moving part
@@ -448,7 +448,7 @@ def inverse_dynamics_torque(
     tau_g: float,
     phi_r: float,
 ) -> np.ndarray:
-    """Extension torque acting on the shank, MODELS.md 1 solved for tau_ext:
+    """Extension torque acting on the shank, docs/physics.md §1 solved for tau_ext:
     tau_ext = tau_g cos(phi) - K (phi - phi_r) - J phi'' - B phi'."""
     return tau_g * np.cos(phi_f) - K * (phi_f - phi_r) - J * ddphi - B * dphi
 

@@ -1,4 +1,4 @@
-"""Input-output feedback linearisation of the simplified knee-muscle model, MODELS.md 3.
+"""Input-output feedback linearisation of the simplified knee-muscle model, docs/physics.md §3.
 
 State x = [Kc, Fc, phi, phi'] (eq. 8), input u = alpha, output y = phi; relative degree 3
 ([FES] Appendix C.1). All functions take plain float sequences and return floats.
@@ -22,7 +22,7 @@ from kneecosim.models.parameters import (
 
 @dataclass(frozen=True)
 class SimplifiedCoefficients:
-    """a1..a9 of [FES] eq. (8) with MODELS.md 2's signs, plus what F(x3) and the spring need."""
+    """a1..a9 of [FES] eq. (8) with docs/physics.md §2's signs, plus what F(x3), the spring need."""
 
     a1: float
     a2: float
@@ -46,7 +46,7 @@ class SimplifiedCoefficients:
         geom: QuadricepsGeometry = DEFAULT_GEOMETRY,
     ) -> SimplifiedCoefficients:
         """a1 = -u_ch, a2 = r_p/Lc0, a3 = u_ch*Km, a4 = r_p, a5 = u_ch*Fm, a6 = -r_p/J,
-        a7 = tau_g/J, a8 = -B/J, a9 = -K/J (MODELS.md 2)."""
+        a7 = tau_g/J, a8 = -B/J, a9 = -K/J (docs/physics.md §2)."""
         return cls(
             a1=-demar.u_ch,
             a2=geom.r_p / demar.Lc0,
@@ -78,7 +78,7 @@ class SimplifiedCoefficients:
 def simplified_rhs(
     x: Sequence[float], u: float, c: SimplifiedCoefficients
 ) -> tuple[float, float, float, float]:
-    """x' = f(x) + g(x) u of [FES] eq. (8) (MODELS.md 2)."""
+    """x' = f(x) + g(x) u of [FES] eq. (8) (docs/physics.md §2)."""
     x1, x2, x3, x4 = x
     Fu = c.force_length(x3) * u
     return (
@@ -92,7 +92,7 @@ def simplified_rhs(
 def lie_derivatives(
     x: Sequence[float], c: SimplifiedCoefficients
 ) -> tuple[float, float, float, float]:
-    """(L_f h, L_f^2 h, L_f^3 h, L_g L_f^2 h) for y = x3, MODELS.md 3 / [FES] Appendix C.1.
+    """(L_f h, L_f^2 h, L_f^3 h, L_g L_f^2 h) for y = x3, docs/physics.md §3 / [FES] Appendix C.1.
 
     L_f^3 h = grad(L_f^2 h) . f = a6*f2 + (a9 - a7 sin x3)*x4 + a8*f4, L_g L_f^2 h = a6 a5 F(x3).
     """
@@ -105,13 +105,13 @@ def lie_derivatives(
 
 
 def linearising_input(x: Sequence[float], v: float, c: SimplifiedCoefficients) -> float:
-    """u = (v - L_f^3 h)/(L_g L_f^2 h), which gives y''' = v (MODELS.md 3). Not clipped."""
+    """u = (v - L_f^3 h)/(L_g L_f^2 h), which gives y''' = v (docs/physics.md §3). Not clipped."""
     _, _, lf3, lglf2 = lie_derivatives(x, c)
     return (v - lf3) / lglf2
 
 
 def v_bounds(x: Sequence[float], c: SimplifiedCoefficients) -> tuple[float, float]:
-    """(v_lo, v_hi): the v that alpha in [0, 1] can produce at x (MODELS.md 3).
+    """(v_lo, v_hi): the v that alpha in [0, 1] can produce at x (docs/physics.md §3).
 
     v = L_f^3 h + L_g L_f^2 h * alpha with L_g L_f^2 h = a6 a5 F < 0, so alpha = 0 gives v_hi
     and alpha = 1 gives v_lo.

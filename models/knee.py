@@ -1,4 +1,4 @@
-"""Knee joint plant, MODELS.md section 1 ([FES] eq. 3, [AAN] eqs. 1-3), with joint hard stops."""
+"""Knee joint plant, docs/physics.md §1 ([FES] eq. 3, [AAN] eqs. 1-3), with joint hard stops."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from kneecosim.models.parameters import KneeParams
 
 
 def stop_torque(p: KneeParams, phi: float, dphi: float) -> float:
-    """Flexion-positive torque of the hard stops (MODELS.md 1, chosen spring-damper)."""
+    """Flexion-positive torque of the hard stops (docs/physics.md §1, chosen spring-damper)."""
     if phi < p.phi_stop_low:
         return -p.k_stop * (phi - p.phi_stop_low) - p.b_stop * min(dphi, 0.0)
     if phi > p.phi_stop_high:
@@ -19,7 +19,7 @@ def stop_torque(p: KneeParams, phi: float, dphi: float) -> float:
 def acceleration(p: KneeParams, phi: float, dphi: float, tau_ext: float) -> float:
     """phi'' from J phi'' = tau_g cos(phi) - B phi' - K (phi - phi_r) - tau_ext (+ stops).
 
-    ``tau_ext`` is extension-positive (MODELS.md 0): it drives phi down.
+    ``tau_ext`` is extension-positive (docs/physics.md §0): it drives phi down.
     """
     flexion = (
         p.tau_g * math.cos(phi) - p.B * dphi - p.K * (phi - p.phi_r) + stop_torque(p, phi, dphi)

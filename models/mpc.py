@@ -1,4 +1,4 @@
-"""Condensed, warm-started MPC on the linearised chain y''' = v, [FES] eqs. (19)-(20); MODELS.md 3.
+"""Warm-started condensed MPC on y''' = v, [FES] eqs. (19)-(20), docs/physics.md §3.
 
 Formulation (chosen where [FES] is silent, see MpcParams):
 - prediction model: z = [y, y', y''] in degrees, y''' = v, zero-order hold at Ts;

@@ -1,4 +1,4 @@
-"""State observer for the [FES] controllers: only the knee angle is measured (MODELS.md 3).
+"""State observer for the [FES] controllers: only the knee angle is measured (docs/physics.md §3).
 
 Discrete extended Kalman filter at the controller rate on the simplified model, eq. (8):
 x = [Kc, Fc, phi, phi'], input alpha (the one actually applied, held over the interval),

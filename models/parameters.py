@@ -1,7 +1,8 @@
 """Every physical and control parameter of kneecosim, in one place, with its source.
 
-Sources: [FES] Mohammed et al., Control Eng. Practice 20 (2012); [AAN] the EMG-driven orthosis
-paper; MODELS.md = ../shared/MODELS.md. "chosen" marks a value the papers do not give, with why.
+Sources: [FES] Mohammed et al., Control Eng. Practice 20 (2012); [AAN] Hassani, Mohammed, Amirat,
+Robotics: Science and Systems IX (2013); docs/physics.md §N = the project's physics contract.
+"chosen" marks a value the papers do not give, with why.
 All values in SI units (angles in rad).
 """
 
@@ -14,7 +15,7 @@ G = 9.81  # m/s^2
 
 
 # --------------------------------------------------------------------------------------
-# Knee joint plant, MODELS.md section 1
+# Knee joint plant, docs/physics.md §1
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class KneeParams:
@@ -25,7 +26,8 @@ class KneeParams:
     B: float  # N m s/rad, viscous damping
     K: float  # N m/rad, joint elasticity
     phi_r: float = math.pi / 2  # rad, rest angle of the elastic term (chosen: hanging position)
-    # Hard stops (chosen, MODELS.md 1): stiff spring-damper outside [phi_stop_low, phi_stop_high]
+    # Hard stops (chosen, docs/physics.md §1): stiff spring-damper outside
+    # [phi_stop_low, phi_stop_high]
     phi_stop_low: float = math.radians(-5.0)
     phi_stop_high: float = math.radians(120.0)
     k_stop: float = 200.0  # N m/rad (chosen: stiff but integrable at 1 ms with RK4)
@@ -40,7 +42,7 @@ class KneeParams:
 FES_HEALTHY = KneeParams(J=0.1682, tau_g=4.8852 * G * 0.1946, B=0.0838, K=0.17)
 FES_PARAPLEGIC_1 = KneeParams(J=0.1536, tau_g=4.5830 * G * 0.192, B=0.0659, K=0.1095)
 FES_PARAPLEGIC_2 = KneeParams(J=0.2092, tau_g=5.6162 * G * 0.2026, B=0.0897, K=0.0529)
-# [AAN] Table I: subject + orthosis, rest at phi_r = pi/2 (MODELS.md section 0).
+# [AAN] Table I: subject + orthosis, rest at phi_r = pi/2 (docs/physics.md §0).
 AAN_SUBJECT = KneeParams(J=0.7, tau_g=18.0, B=2.0, K=4.0)
 
 KNEE_PRESETS: dict[str, KneeParams] = {
@@ -58,7 +60,7 @@ FES_HEALTHY_RELATIVE_SD = {"B": 0.064845, "K": 0.02266}
 
 
 # --------------------------------------------------------------------------------------
-# DEMAR quadriceps, MODELS.md section 2
+# DEMAR quadriceps, docs/physics.md §2
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class QuadricepsGeometry:
@@ -72,7 +74,7 @@ class QuadricepsGeometry:
 
 @dataclass(frozen=True)
 class DemarParams:
-    """Bestel-Sorine/DEMAR muscle, [FES] eq. (4), (8), Table 5, MODELS.md 2."""
+    """Bestel-Sorine/DEMAR muscle, [FES] eq. (4), (8), Table 5, docs/physics.md §2."""
 
     Ks: float = 1e4  # N/m, serial element stiffness (Table 5)
     Lc0: float = 0.41  # m, contractile element rest length (Table 5)
@@ -81,7 +83,7 @@ class DemarParams:
     u_ch: float = 10.0  # 1/s
     Fm: float = 800.0  # N
     Km: float = 1e4  # N/m
-    # Full model: pulse-driven chemical control (chosen, MODELS.md 2).
+    # Full model: pulse-driven chemical control (chosen, docs/physics.md §2).
     U_c: float = 36.0  # 1/s, contraction rate for T_c after each pulse
     U_r: float = 1.33  # 1/s, relaxation rate until the next pulse
     T_c: float = 0.010  # s
@@ -93,7 +95,7 @@ class DemarParams:
 
 @dataclass(frozen=True)
 class StimulationParams:
-    """Pulse train and recruitment curve alpha(PW) at fixed current (chosen, MODELS.md 2)."""
+    """Pulse train and recruitment curve alpha(PW) at fixed current (chosen, docs/physics.md §2)."""
 
     frequency: float = 25.0  # Hz ([FES])
     current: float = 0.150  # A ([FES] 2.6.2: maximal current 150 mA)
@@ -104,7 +106,7 @@ class StimulationParams:
 
 
 # --------------------------------------------------------------------------------------
-# [FES] controllers, MODELS.md section 3
+# [FES] controllers, docs/physics.md §3
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class MpcParams:
@@ -155,11 +157,11 @@ DEFAULT_POLE_PLACEMENT = PolePlacementParams()
 
 # --------------------------------------------------------------------------------------
 # [AAN] orthosis chain: Hill muscles, EMG processing, AAN law, simulated wearer
-# (MODELS.md sections 4, 5; muscle order RF, VL, VM, VI, SM, ST, BL, BS as geometry.py)
+# (docs/physics.md §4, §5; muscle order RF, VL, VM, VI, SM, ST, BL, BS as geometry.py)
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class HillMuscleParams:
-    """Stiff-tendon Hill muscles, [AAN] eqs. (4)-(9), MODELS.md 4. Lengths in m, forces in N.
+    """Stiff-tendon Hill muscles, [AAN] eqs. (4)-(9), docs/physics.md §4. Lengths in m, forces in N.
 
     ``S_c`` scales the geometry's l_mt (and so r = d(S_c l_mt)/dphi, [AAN] III.A Step II).
     v_max = v_max_factor * l_o_m per second ([AAN]: 10 l_o_m/s).
@@ -244,7 +246,7 @@ DEFAULT_AAN_GAINS = AanGains()
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class ObserverParams:
-    """EKF on the simplified model (MODELS.md 3: only phi is measured). All values chosen.
+    """EKF on the simplified model (docs/physics.md §3: only phi is measured). All values chosen.
 
     Noise intensities are continuous-time (per second) for [Kc, Fc, phi, phi'].
     """
@@ -277,11 +279,12 @@ class FesSafetyLimits:
 DEFAULT_OBSERVER = ObserverParams()
 DEFAULT_FES_SAFETY = FesSafetyLimits()
 # Offset-free IOFL (chosen): the controller estimates a constant flexion-acceleration bias d
-# (phi'' = model + d; absorbs e.g. a wrong shank mass / centre of gravity, MODELS.md 3 Fig. 16)
+# (phi'' = model + d; absorbs e.g. a wrong shank mass / centre of gravity,
+# docs/physics.md §3 Fig. 16)
 # from the measured phi' (true-state mode) or as an EKF state (observer mode). None disables it
 # (the paper's law literally). Time constant of the true-state bias filter:
 FES_BIAS_TIME_CONSTANT: float | None = 0.2  # s
-# Alternative pulse-rate preset (chosen): MODELS.md 2 expects a 40-70 N peak-to-peak ripple,
+# Alternative pulse-rate preset (chosen): docs/physics.md §2 expects a 40-70 N peak-to-peak ripple,
 # but with U_r = 1.33/s the force only relaxes ~U_r (1/f - T_c) ~ 4 % between pulses (about
 # 6 N at alpha = 0.25). Faster relaxation with the same duty-cycle average (d U_c + (1-d) U_r
 # = u_ch = 10/s) and Fm_full, Km_full rescaled by u_ch/(d U_c) gives a ~25-30 N ripple.
@@ -295,7 +298,7 @@ DEMAR_STRONG_RIPPLE = replace(
 
 
 # --------------------------------------------------------------------------------------
-# Identification, MODELS.md section 6 (identification engineer; models/identification.py)
+# Identification, docs/physics.md §6 (identification engineer; models/identification.py)
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class IdentificationSettings:
@@ -334,8 +337,8 @@ class IdentificationSettings:
 
 DEFAULT_IDENTIFICATION = IdentificationSettings()
 
-# UCI lower-limb EMG data set, subject 5 (MODELS.md 4b). Its files give no body mass, height or
-# sex: chosen typical adult male values for the De Leva shank-foot parameters.
+# UCI lower-limb EMG data set, subject 5 (docs/physics.md §4b). Its files give no body mass,
+# height or sex: chosen typical adult male values for the De Leva shank-foot parameters.
 UCI_SUBJECT_MASS = 75.0  # kg (chosen)
 UCI_SUBJECT_HEIGHT = 1.75  # m (chosen)
 UCI_SUBJECT_SEX = "male"  # (chosen)

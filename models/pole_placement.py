@@ -1,4 +1,4 @@
-"""Pole placement on the linearised chain y''' = v, [FES] eqs. (16)-(18); MODELS.md 3."""
+"""Pole placement on the linearised chain y''' = v, [FES] eqs. (16)-(18); docs/physics.md §3."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""UCI "EMG dataset in Lower Limb" recordings (Sanchez and Sotelo, CC BY 4.0), MODELS.md 4b.
+"""UCI "EMG dataset in Lower Limb" recordings (Sanchez and Sotelo, CC BY 4.0), docs/physics.md §4b.
 
 File format (e.g. ``5Nsen.txt``, normal subject 5, seated knee flexion-extension)::
 
@@ -12,8 +12,8 @@ File format (e.g. ``5Nsen.txt``, normal subject 5, seated knee flexion-extension
     ...
 
 A header, a blank line, then 5 tab-separated columns at 1000 Hz: raw EMG (mV) of RF, BF, VM,
-ST and the goniometer knee angle in degrees (this project's flexion, MODELS.md 4b), sampled at
-50 Hz and brought to 1000 Hz ("extrapolated", says the header). MODELS.md 4b calls it held;
+ST and the goniometer knee angle in degrees (our flexion, docs/physics.md §4b), sampled at
+50 Hz and brought to 1000 Hz ("extrapolated", says the header). docs/physics.md §4b calls it held;
 in 5Nsen it is in fact already interpolated (it changes by 0.1-0.2 deg almost every
 millisecond while moving, 0.1 deg resolution). ``knee_angle`` handles both: a held angle
 (constant 20-sample blocks) is replaced by linear interpolation between the block starts,
@@ -227,9 +227,9 @@ def analyse_emg_torque(
 ) -> EmgTorqueAnalysis:
     """EMG-driven torque vs inverse dynamics on a UCI recording, and [AAN] step II on one half.
 
-    Rules (MODELS.md 4b, 6; values in ``parameters.py``):
+    Rules (docs/physics.md §4b, 6; values in ``parameters.py``):
     - Angle: ``knee_angle``, then the zero-lag 3 Hz Butterworth and its derivatives.
-    - Reference torque: inverse dynamics of MODELS.md 1 with ``knee`` (no orthosis),
+    - Reference torque: inverse dynamics of docs/physics.md §1 with ``knee`` (no orthosis),
       tau_id = tau_g cos(phi) - K (phi - phi_r) - J phi'' - B phi'.
     - Foot support: the seated rests (the knee still and flexed, quiet EMG) need ~5 N m of
       gravity torque that no muscle gives, so the foot is on the floor there and tau_id is not

@@ -5,7 +5,7 @@ Used in place of [AAN]'s healthy subject (section IV) to close the loop in simul
 - Intention schedule: windows (``passive``, ``contribute``, ``resist``); outside every window
   the wearer is passive. ``contribute`` produces a share of the torque needed to follow the
   desired trajectory, tau_need = tau_g cos(phi_d) - K (phi_d - phi_r) - J phi_d'' - B phi_d'
-  (inverse dynamics of MODELS.md 1), either a given ``share`` or the share that makes the
+  (inverse dynamics of docs/physics.md §1), either a given ``share`` or the share that makes the
   window's peak equal ``peak_torque``. ``resist`` produces a constant extension-positive
   ``torque``. Each window ramps linearly in and out over ``ramp`` s (chosen: 0.25 s, a
   voluntary effort is not a step).
@@ -107,14 +107,14 @@ def _channel(name: str, muscles: Sequence[str]) -> EmgChannel:
     return EmgChannel(name, tuple(w))
 
 
-# [AAN] III.B: four Delsys sensors (MODELS.md 4).
+# [AAN] III.B: four Delsys sensors (docs/physics.md §4).
 AAN_EMG_CHANNELS = (
     _channel("RF", ["RF"]),
     _channel("VL", ["VL"]),
     _channel("SM/ST", ["SM", "ST"]),
     _channel("BL/BS", ["BL", "BS"]),
 )
-# UCI lower-limb dataset channel set (MODELS.md 4b): RF, BF, VM, ST.
+# UCI lower-limb dataset channel set (docs/physics.md §4b): RF, BF, VM, ST.
 UCI_EMG_CHANNELS = (
     _channel("RF", ["RF"]),
     _channel("BF", ["BL", "BS"]),
@@ -124,7 +124,7 @@ UCI_EMG_CHANNELS = (
 
 
 def needed_torque(knee: KneeParams, phi_d: float, dphi_d: float, ddphi_d: float) -> float:
-    """Extension torque that makes the plant of MODELS.md 1 follow phi_d exactly."""
+    """Extension torque that makes the plant of docs/physics.md §1 follow phi_d exactly."""
     return equilibrium_torque(knee, phi_d) - knee.J * ddphi_d - knee.B * dphi_d
 
 

@@ -1,4 +1,4 @@
-"""Assistance-as-needed law, [AAN] eqs. (10)-(11), MODELS.md 5."""
+"""Assistance-as-needed law, [AAN] eqs. (10)-(11), docs/physics.md §5."""
 
 from __future__ import annotations
 
@@ -43,7 +43,7 @@ def test_lambda_follows_eq11_exactly() -> None:
         assert lam == pytest.approx(expected, rel=1e-13)
         assert s == pytest.approx(-(0.3 + 0.1) + expected * e, rel=1e-12)
         assert not fault
-    # MODELS.md 5: with these gains a 60 deg error against -10 N m gives about 42, not 160.
+    # docs/physics.md §5: with these gains a 60 deg error against -10 N m gives about 42, not 160.
     assert aan_lambda(math.radians(60.0), -10.0, 0.0) == pytest.approx(41.7, abs=0.05)
     assert aan_lambda(0.0, 0.0, 0.0) == 40.0
 

@@ -1,4 +1,4 @@
-"""DEMAR quadriceps (MODELS.md 2): geometry, recruitment, chemical control, eqs. (4) and (8)."""
+"""DEMAR quadriceps (docs/physics.md §2): geometry, recruitment, chemical control, eqs. (4), (8)."""
 
 from __future__ import annotations
 
@@ -84,7 +84,7 @@ def test_chemical_control_shape_and_average():
         assert chemical_control(t_pulse + 0.5 * D.T_c) == D.U_c
         assert chemical_control(t_pulse + D.T_c + 1e-6) == -D.U_r
         assert chemical_control(t_pulse + PERIOD - 1e-6) == -D.U_r
-    # MODELS.md 2: the duty-cycle average of |u_ch| is the simplified model's u_ch, and the
+    # docs/physics.md §2: the duty-cycle average of |u_ch| is the simplified model's u_ch, and the
     # full model's Fm, Km scaled by d*U_c/u_ch give the simplified model's ones.
     d = D.T_c * S.frequency
     assert pulse_average_rate() == pytest.approx(D.u_ch, rel=1e-3)
@@ -95,7 +95,7 @@ def test_chemical_control_shape_and_average():
 # --- eq. (4) against Bestel-Sorine in its original implicit form -----------------------------
 def _bestel_sorine(Kc, Fc, alpha_F, u, E_dot):
     """Kc' = -(|u|+|Ec'|)Kc + aKm|u|+, Fc' = -(|u|+|Ec'|)Fc + Kc Lc0 Ec' + aFm|u|+ with the
-    serial element Ec' = a E' - q Fc' (MODELS.md 2), solved for the sign of Ec' that is
+    serial element Ec' = a E' - q Fc' (docs/physics.md §2), solved for the sign of Ec' that is
     consistent."""
     L_m0 = muscle_rest_length(D, G)
     a, q = L_m0 / D.Lc0, 1.0 / (D.Lc0 * D.Ks)
@@ -171,7 +171,7 @@ def test_full_isometric_average_and_ripple(demar):
     last = hist[-400:]  # the last 10 pulse periods: periodic steady state
     Fc = last[:, 1]
     per = Fc.reshape(10, 40)
-    # pulse average = the simplified model's alpha F Fm (MODELS.md 2: within about 5 %)
+    # pulse average = the simplified model's alpha F Fm (docs/physics.md §2: within about 5 %)
     assert per.mean() == pytest.approx(alpha * force_length(phi) * demar.Fm, rel=0.05)
     # ripple at the pulse rate: periodic from one period to the next ...
     assert np.allclose(per[-1], per[-2], rtol=1e-3)
@@ -187,7 +187,7 @@ def test_full_isometric_average_and_ripple(demar):
     freqs = np.fft.rfftfreq(len(Fc), 1e-3)
     assert freqs[np.argmax(spec)] == pytest.approx(S.frequency)
     if demar is DEMAR_STRONG_RIPPLE:
-        assert 20.0 <= ripple <= 60.0  # tens of N, as MODELS.md 2 expects of the full model
+        assert 20.0 <= ripple <= 60.0  # tens of N, as docs/physics.md §2 expects of the full model
 
 
 def _open_loop(model, alpha=0.25, seconds=2.0):

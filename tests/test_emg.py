@@ -1,4 +1,4 @@
-"""EMG processing ([AAN] section III, MODELS.md 4) and the EMG-driven torque estimator."""
+"""EMG processing ([AAN] section III, docs/physics.md §4) and the EMG-driven torque estimator."""
 
 from __future__ import annotations
 

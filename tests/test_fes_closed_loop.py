@@ -1,5 +1,5 @@
 """[FES] section 4 scenarios on the plain closed loop: FULL muscle model as the plant, the
-controller on the simplified model (MODELS.md 3); plus references and the observer."""
+controller on the simplified model (docs/physics.md §3); plus references and the observer."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Knee muscle geometry against MODELS.md 4a (and OpenSim itself when it is installed)."""
+"""Knee muscle geometry against docs/physics.md §4a (and OpenSim itself when it is installed)."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from kneecosim.models.geometry import (
 )
 
 ANGLES_DEG = (0.0, 30.0, 60.0, 90.0)
-# MODELS.md 4a, column "r (mm) at 0/30/60/90 deg" (OpenSim 4.6 computeMomentArm, gait2392).
+# docs/physics.md §4a, column "r (mm) at 0/30/60/90 deg" (OpenSim 4.6 computeMomentArm, gait2392).
 TABLE_R_MM = {
     "RF": (48.9, 49.4, 39.4, 26.9),
     "VL": (42.8, 45.5, 35.3, 28.5),
@@ -44,7 +44,7 @@ def _table() -> np.ndarray:
 
 
 def test_quartic_moment_arms_against_models_md_table() -> None:
-    """The quartic's derivative follows MODELS.md's r column: within 1.2 mm mid-range (30, 60
+    """The quartic's derivative follows docs/physics.md's r column: within 1.2 mm mid-range (30, 60
     deg) and 4.5 mm at the range ends (0, 90 deg).
 
     The column is OpenSim's own moment arm; the lengths-only quartic (RMS < 0.25 mm) cannot
@@ -78,7 +78,7 @@ def test_hip_straight_only_moves_biarticular_muscles() -> None:
     delta = muscle_tendon_lengths(phi, HIP_STRAIGHT) - muscle_tendon_lengths(phi, SEATED)
     np.testing.assert_allclose(moment_arms(phi, HIP_STRAIGHT), moment_arms(phi, SEATED))
     idx = {n: i for i, n in enumerate(MUSCLE_NAMES)}
-    # MODELS.md 4a c0 values: RF crosses the hip in front (longer with the hip straight),
+    # docs/physics.md §4a c0 values: RF crosses the hip in front (longer with the hip straight),
     # the hamstrings behind (shorter); the monoarticular vasti and BS do not change.
     np.testing.assert_allclose(delta[:, idx["RF"]], 0.41043 - 0.334656, atol=1e-12)
     for name, c0 in (("SM", 0.41462), ("ST", 0.46308), ("BL", 0.42022)):
@@ -118,7 +118,7 @@ def opensim_samples():
 
 def test_opensim_moment_arms_reproduce_models_md(opensim_samples) -> None:
     """OpenSim's moment arms with this project's sign convention (knee_angle_r = -phi) give
-    MODELS.md 4a's r column within 1 mm, and equal the numerical dl_mt/dphi."""
+    docs/physics.md §4a's r column within 1 mm, and equal the numerical dl_mt/dphi."""
     _, arms, constants = opensim_samples
     np.testing.assert_allclose(arms, _table(), atol=1e-3)
     np.testing.assert_allclose(constants["F_max"], SEATED.F_max)
@@ -140,7 +140,7 @@ def test_refit_reproduces_models_md_table(opensim_samples) -> None:
         muscle_tendon_lengths(phi, seated), muscle_tendon_lengths(phi, SEATED), atol=5e-5
     )
     np.testing.assert_allclose(moment_arms(phi, seated), moment_arms(phi, SEATED), atol=1e-4)
-    # MODELS.md 4a: with the hip straight only c0 changes "within 1 mm"; measured worst case
+    # docs/physics.md §4a: with the hip straight only c0 changes "within 1 mm"; measured worst case
     # is BL at 120 deg (1.15 mm), so 1.5 mm here.
     straight = fit_from_osim(OSIM, hip_flexion_deg=0.0)
     np.testing.assert_allclose(

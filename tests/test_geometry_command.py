@@ -1,4 +1,4 @@
-"""``kneecosim geometry --osim`` refits MODELS.md 4a's table from OpenSim's gait2392 model."""
+"""``kneecosim geometry --osim`` refits docs/physics.md §4a's table from OpenSim's gait2392."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ OSIM = (
     / "opensim"
     / ("gait2392_thelen2003muscle.osim")
 )
-# MODELS.md 4a (seated, hip flexed 90 deg): c0 and c1 of each muscle's quartic l_mt(phi).
+# docs/physics.md §4a (seated, hip flexed 90 deg): c0 and c1 of each muscle's quartic l_mt(phi).
 TABLE = {
     "RF": (0.334656, 0.0457067),
     "VL": (0.199902, 0.0444171),

@@ -1,4 +1,4 @@
-"""Hill-type muscles, [AAN] eqs. (4)-(9) (MODELS.md 4)."""
+"""Hill-type muscles, [AAN] eqs. (4)-(9) (docs/physics.md §4)."""
 
 from __future__ import annotations
 
@@ -36,7 +36,7 @@ def test_damping_eq8() -> None:
 
 def test_muscle_force_by_hand_vl_literature() -> None:
     """F = F_max (a f_l f_v + B_m vbar) for VL (Table II literature, S_c = 1) at 60 deg,
-    computed from MODELS.md 4a's VL quartic."""
+    computed from docs/physics.md §4a's VL quartic."""
     c = (0.199902, 0.0444171, 0.00631597, -0.00951058, 0.00214136)
     phi, dphi, a = math.radians(60.0), 1.0, 0.5
     l_mt = sum(ck * phi**k for k, ck in enumerate(c))
@@ -61,7 +61,7 @@ def test_s_c_scales_length_and_moment_arm() -> None:
 
 @pytest.mark.parametrize("params", [AAN_IDENTIFIED, AAN_LITERATURE])
 def test_full_activation_isometric_extension_torque_plausible(params) -> None:
-    """MODELS.md 4a anchor: 150-300 N m maximal isometric knee extension at 60 deg (seated)."""
+    """docs/physics.md §4a anchor: 150-300 N m max isometric knee extension at 60 deg, seated."""
     torque = hill.max_isometric_extension_torque(math.radians(60.0), params, SEATED)
     assert 150.0 < torque < 300.0
     a = np.array([1.0] * 4 + [0.0] * 4)

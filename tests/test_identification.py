@@ -1,4 +1,4 @@
-"""Identification (issue 5, MODELS.md 6): De Leva anthropometry, [FES] pendulum test, [AAN] steps
+"""Identification (issue 5, docs/physics.md §6): De Leva anthropometry, [FES] pendulum, [AAN] steps
 I and II, proven on data from our own co-simulation/models with known parameters and noise, and
 the ``kneecosim identify`` / ``run --params`` command lines."""
 

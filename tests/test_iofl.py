@@ -1,4 +1,4 @@
-"""IOFL of the simplified model (MODELS.md 3, [FES] Appendix C) and pole placement gains."""
+"""IOFL of the simplified model (docs/physics.md §3, [FES] Appendix C) and pole placement gains."""
 
 from __future__ import annotations
 
@@ -40,7 +40,7 @@ def test_coefficients_and_signs():
 
 
 def _equilibrium_alpha_from_first_principles(phi_deg: float) -> float:
-    """Hold phi still: r_p Fc = tau_g cos(phi) - K (phi - phi_r) (knee, MODELS.md 1) and
+    """Hold phi still: r_p Fc = tau_g cos(phi) - K (phi - phi_r) (knee, docs/physics.md §1) and
     Fc = Fm F(phi) alpha (eq. 8 at rest: x2' = -u_ch x2 + u_ch Fm F alpha = 0)."""
     k, d, g = FES_HEALTHY, DEFAULT_DEMAR, DEFAULT_GEOMETRY
     phi = math.radians(phi_deg)
@@ -52,7 +52,7 @@ def _equilibrium_alpha_from_first_principles(phi_deg: float) -> float:
 
 @pytest.mark.parametrize("phi_deg, paper_alpha, tol", [(45.0, 0.27, 0.02), (10.0, 0.6, 0.03)])
 def test_equilibrium_alpha(phi_deg, paper_alpha, tol):
-    """MODELS.md 2: holding 45 deg needs alpha ~ 0.27 ([FES] Fig. 14), 10 deg ~ 0.6."""
+    """docs/physics.md §2: holding 45 deg needs alpha ~ 0.27 ([FES] Fig. 14), 10 deg ~ 0.6."""
     alpha = _equilibrium_alpha_from_first_principles(phi_deg)
     assert alpha == pytest.approx(paper_alpha, abs=tol)
     # and the model's own Lie derivatives vanish there: L_f^2 h = 0 and y''' = 0 under alpha

@@ -1,4 +1,4 @@
-"""MPC on y''' = v ([FES] eqs. 19-20, MODELS.md 3) and the FES control law's safety."""
+"""MPC on y''' = v ([FES] eqs. 19-20, docs/physics.md §3) and the FES control law's safety."""
 
 from __future__ import annotations
 

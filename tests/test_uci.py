@@ -1,4 +1,4 @@
-"""UCI lower-limb EMG recordings (MODELS.md 4b): the reader and ``kneecosim identify emg-torque``.
+"""UCI lower-limb EMG recordings (docs/physics.md §4b): reader, ``kneecosim identify emg-torque``.
 
 Data: UCI "EMG dataset in Lower Limb", O. Sanchez and J. Sotelo, CC BY 4.0. Tests that need
 ../shared/data skip where it is absent; format tests use small files written here.
@@ -91,10 +91,10 @@ def test_seated_recording_matches_models_md_4b():
     rec = read_uci(SEATED)
     assert rec.channels == ("RF", "BF", "VM", "ST")
     assert rec.emg.shape == (13480, 4) and rec.fs == 1000.0
-    # MODELS.md 4b: rests near 64 deg and extends to about 1 deg
+    # docs/physics.md §4b: rests near 64 deg and extends to about 1 deg
     assert rec.angle_deg[0] == pytest.approx(64.1)
     assert rec.angle_deg.min() < 3.0
-    # not held as MODELS.md 4b says: already interpolated to 1 kHz (0.1 deg steps), used as is
+    # not held as docs/physics.md §4b says: already interpolated to 1 kHz (0.1 deg steps)
     assert not angle_is_held(rec)
     np.testing.assert_array_equal(knee_angle(rec), np.radians(rec.angle_deg))
     moving = np.abs(np.diff(rec.angle_deg)) > 0

@@ -1,5 +1,5 @@
 /*
- * KneeJointC: the knee plant of MODELS.md section 1 as a native FMI 2.0 co-simulation FMU.
+ * KneeJointC: the knee plant of docs/physics.md §1 as a native FMI 2.0 co-simulation FMU.
  *
  *   J phi'' = tau_g cos(phi) - B phi' - K (phi - phi_r) - tau_ext   (+ hard stops)
  *

@@ -1,8 +1,8 @@
-"""``kneecosim geometry --osim MODEL.osim``: refit the knee muscle geometry table (MODELS.md 4a).
+"""``kneecosim geometry --osim MODEL.osim``: refit the knee muscle geometry (docs/physics.md §4a).
 
 Geometry is subject-specific: this samples l_mt of RF, VL, VM, VI, SM, ST, BL, BS over knee
 flexion in the user's OpenSim model (hip flexed as when seated, or straight), fits the quartic
-l_mt(phi) of MODELS.md 4a and prints the table (and writes it with ``--out``).
+l_mt(phi) of docs/physics.md §4a and prints the table (and writes it with ``--out``).
 """
 
 from __future__ import annotations

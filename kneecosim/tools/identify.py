@@ -1,4 +1,4 @@
-"""``kneecosim identify ...``: the identification procedures of MODELS.md 6 on CSV files.
+"""``kneecosim identify ...``: the identification procedures of docs/physics.md §6 on CSV files.
 
 Input files are CSV with a header row; lines starting with ``#`` are comments. Units SI:
 
@@ -300,7 +300,7 @@ def _cmd_pendulum(args: argparse.Namespace) -> int:
         out,
         entries,
         [
-            f"kneecosim identify pendulum {table.path.name} ([FES] 2.6.1, MODELS.md 6)",
+            f"kneecosim identify pendulum {table.path.name} ([FES] 2.6.1, docs/physics.md §6)",
             f"De Leva (1996): {args.sex}, {args.mass:g} kg, {args.height:g} m, {part}",
         ],
     )
@@ -366,7 +366,7 @@ def _cmd_orthosis(args: argparse.Namespace) -> int:
     write_params(
         out,
         entries,
-        [f"kneecosim identify orthosis {table.path.name} ([AAN] III.A step I, MODELS.md 6)"],
+        [f"kneecosim identify orthosis {table.path.name} ([AAN] III.A step I, docs/physics.md §6)"],
     )
     print(f"wrote {out} (kneecosim run SCENARIO --params {out})")
     return 0
@@ -545,7 +545,8 @@ def _cmd_muscles(args: argparse.Namespace) -> int:
         out,
         muscle_entries(res.params, args.instance),
         [
-            f"kneecosim identify muscles {table.path.name} ([AAN] III.A step II, MODELS.md 6)",
+            f"kneecosim identify muscles {table.path.name} "
+            "([AAN] III.A step II, docs/physics.md §6)",
             f"start {start.label}; held-out R^2 {res.r2_test:.4f}",
             "Read with kneecosim.tools.identify.muscles_from_params (Python).",
         ],
@@ -740,7 +741,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     top = sub.add_parser(
         "identify",
-        help="identify knee, orthosis or muscle parameters from measurements (MODELS.md 6)",
+        help="identify knee, orthosis or muscle parameters from measurements (docs/physics.md §6)",
     )
     cmds = top.add_subparsers(dest="identify_command", required=True)
 

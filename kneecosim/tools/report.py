@@ -403,14 +403,14 @@ def _fes_models(r: Results) -> tuple[list[Row], list[Check]]:
             "force of the two models",
             "Fig. 4(a): the simplified model fits the original well (no number)",
             None,
-            "MODELS.md 2: pulse-averaged force within about 5 %",
+            "docs/physics.md §2: pulse-averaged force within about 5 %",
             "fes_models.*force*",
         ),
         Row(
             "knee angle of the two models",
             "Fig. 4(b): fits well (no number)",
             None,
-            f"MODELS.md 2: a few degrees; largest difference over the whole 4 s run "
+            f"docs/physics.md §2: a few degrees; largest difference over the whole 4 s run "
             f"{fmt(m('max_angle_difference_deg'), 'deg')}",
             "fes_models.*angle*",
         ),
@@ -420,7 +420,7 @@ def _fes_models(r: Results) -> tuple[list[Row], list[Check]]:
             "contraction-relaxation cycle at the 25 Hz pulse rate (no number)",
             f"pulse ripple (median peak to peak per pulse period, 1-4 s): original "
             f"{fmt(ripple.get('full'), 'N')}, simplified {fmt(ripple.get('simplified'), 'N')}",
-            "the force minus its moving average over one pulse period; MODELS.md 2 expected "
+            "the force minus its moving average over one pulse period; docs/physics.md §2 expected "
             "40-70 N, parameters.py (DEMAR_STRONG_RIPPLE) explains the ~6 N of U_r = 1.33/s; "
             "no agreed bound",
         ),
@@ -472,7 +472,7 @@ def _fes_step(r: Results) -> tuple[list[Row], list[Check]]:
             "fes_step.pp_saturates",
             "pole placement saturates alpha in the transient "
             "(fraction of samples at 0 or 1 after the step)",
-            "[FES] Fig. 14 / MODELS.md 3",
+            "[FES] Fig. 14 / docs/physics.md §3",
             sat_pp,
             lo=0.0,
             strict=True,
@@ -874,7 +874,7 @@ LAMBDA_NOTE = (
     "1 + K2 |tau_h - tau_hd| = 11, giving about 42, not 160. The paper's curves need either "
     "other gains or units than the ones stated (e.g. a much smaller effective "
     "|tau_h - tau_hd|: the values it would need are in the table), which the paper does not "
-    "give (MODELS.md 5). We report the difference rather than bend the law to the plot. Our "
+    "give (docs/physics.md §5). We report the difference rather than bend the law to the plot. Our "
     "runs also differ in kind: our orthosis holds the error to a few degrees, so eq. (11)'s "
     "denominator wins and lambda falls during all three resistances, whereas the paper's "
     "error grew to 60 and 17 deg in the last two and its lambda rose."
@@ -1465,7 +1465,7 @@ def parameter_tables() -> list[tuple[str, list[str], list[list[str]]]]:
         ("Stimulation and recruitment", P.DEFAULT_STIMULATION),
         ("MPC ([FES] eqs. 19-20)", P.DEFAULT_MPC),
         ("Pole placement ([FES] eqs. 16-18)", P.DEFAULT_POLE_PLACEMENT),
-        ("Observer (EKF, MODELS.md 3)", P.DEFAULT_OBSERVER),
+        ("Observer (EKF, docs/physics.md §3)", P.DEFAULT_OBSERVER),
         ("EMG processing ([AAN] section III)", P.DEFAULT_EMG_FILTER),
         ("AAN gains ([AAN] eqs. 10-11, section IV)", P.DEFAULT_AAN_GAINS),
     ):
