@@ -1,0 +1,115 @@
+"""Repository files a newcomer relies on: the physics doc and its citations, LICENSE, CITATION.cff,
+CHANGELOG, pyproject's promises (issue 12's "repository hygiene" and "self-contained docs")."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+import tomllib
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+PHYSICS = ROOT / "docs" / "physics.md"
+CITATION = re.compile(r"docs/physics\.md §(\d+[a-z]?)")
+SOURCE_SUFFIXES = {".py", ".md", ".toml", ".c", ".h", ".html", ".j2", ".cff"}
+
+
+def _tracked_text_files() -> list[Path]:
+    skip = {".git", "build", "kneecosim.egg-info", "dist", ".ruff_cache", ".pytest_cache"}
+    out = []
+    for path in ROOT.rglob("*"):
+        if path.is_file() and path.suffix in SOURCE_SUFFIXES:
+            if not skip.intersection(path.relative_to(ROOT).parts):
+                out.append(path)
+    return out
+
+
+def physics_sections(text: str) -> set[str]:
+    """Section numbers of docs/physics.md: '## 4. ...' -> '4', '### 4a. ...' -> '4a'."""
+    return set(re.findall(r"^#{2,3} (\d+[a-z]?)\.", text, flags=re.M))
+
+
+def dangling_citations(files: list[Path], sections: set[str]) -> list[str]:
+    bad = []
+    for path in files:
+        for n, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+            for sec in CITATION.findall(line):
+                if sec not in sections:
+                    bad.append(f"{path.name}:{n}: §{sec}")
+    return bad
+
+
+def test_physics_doc_keeps_the_contract_sections_and_corrections():
+    text = PHYSICS.read_text()
+    assert physics_sections(text) >= {"0", "1", "2", "3", "4", "4a", "4b", "5", "6"}
+    # the three corrections named in issue 12's brief
+    assert "6–9 N" in text and "40–70 N" in text  # ripple size, with the old value named
+    assert "D = 1 + Kc/Ks" in text  # D in eq. (8)
+    assert "I + m*l_c^2" in text and "0.353" in text  # Table 3's inertia about the knee
+
+
+def test_every_physics_citation_resolves_to_a_section():
+    sections = physics_sections(PHYSICS.read_text())
+    files = [p for p in _tracked_text_files() if p.name != "test_repository.py"]
+    cited = sum(len(CITATION.findall(p.read_text(errors="replace"))) for p in files)
+    assert cited > 50  # the code really cites it
+    assert dangling_citations(files, sections) == []
+
+
+def test_dangling_citation_is_caught(tmp_path):
+    f = tmp_path / "x.py"
+    f.write_text('"""see docs/physics.md §4a and docs/physics.md §9z"""\n')
+    assert dangling_citations([f], physics_sections(PHYSICS.read_text())) == ["x.py:1: §9z"]
+
+
+def test_nothing_points_outside_the_repository():
+    offenders = []
+    for path in [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]:
+        for n, line in enumerate(path.read_text().splitlines(), 1):
+            if "../shared" in line or "MODELS.md" in line:
+                offenders.append(f"{path.relative_to(ROOT)}:{n}")
+    assert offenders == []
+    for path in _tracked_text_files():
+        if path.name != "test_repository.py":
+            assert "MODELS.md" not in path.read_text(errors="replace"), path
+
+
+def test_license_matches_pyproject():
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert meta["license"] == "MIT"
+    text = (ROOT / "LICENSE").read_text()
+    assert text.startswith("MIT License") and "WITHOUT WARRANTY OF ANY KIND" in text
+
+
+def test_citation_cff_cites_the_software_and_both_papers():
+    cff = yaml.safe_load((ROOT / "CITATION.cff").read_text())
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert cff["cff-version"] == "1.2.0" and cff["type"] == "software"
+    assert cff["version"] == meta["version"] and cff["license"] == meta["license"]
+    refs = {r["title"].split()[0]: r for r in cff["references"]}
+    assert set(refs) == {"Toward", "Real-Time"}
+    for ref in refs.values():
+        assert len(ref["authors"]) >= 3 and all(a["family-names"] for a in ref["authors"])
+        assert isinstance(ref["year"], int)
+        assert ref.get("journal") or ref.get("conference")
+    assert refs["Toward"]["journal"] == "Control Engineering Practice"
+    assert refs["Toward"]["year"] == 2012 and refs["Real-Time"]["year"] == 2013
+
+
+def test_readme_cites_aan_with_authors_venue_and_year():
+    readme = (ROOT / "README.md").read_text()
+    aan = readme[readme.index("([AAN]:") :][:300]
+    assert "Hassani" in aan and "Robotics: Science and Systems" in aan and "2013" in aan
+
+
+def test_changelog_has_the_released_version():
+    version = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+    text = (ROOT / "CHANGELOG.md").read_text()
+    assert "## [Unreleased]" in text and f"## [{version}]" in text
+
+
+@pytest.mark.parametrize("name", ["LICENSE", "CITATION.cff", "CHANGELOG.md", "docs/physics.md"])
+def test_repository_file_exists(name):
+    assert (ROOT / name).is_file()
