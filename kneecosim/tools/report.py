@@ -1264,13 +1264,14 @@ def run_report(
     from kneecosim.orchestration.cli import fmu_resolver
     from kneecosim.orchestration.plotting import plot_runs
     from kneecosim.orchestration.scenario import load_scenario
+    from kneecosim.resources import scenarios_dir
 
     t_start = time.perf_counter()
     started = datetime.now(timezone.utc)
     load_at_start = os.getloadavg()
     experiments = select(only)
     ctx = ReportContext(
-        Results(), fmu_resolver(build_dir), Path(scenarios or REPO / "scenarios"), bench_repeat
+        Results(), fmu_resolver(build_dir), Path(scenarios or scenarios_dir()), bench_repeat
     )
     out.mkdir(parents=True, exist_ok=True)
     (out / "figures").mkdir(exist_ok=True)
@@ -1947,7 +1948,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--scenarios",
         type=Path,
         default=None,
-        help="folder of the scenario files (default: the repository's scenarios/)",
+        help="folder of the scenario files (default: the scenarios shipped with kneecosim)",
     )
     p.add_argument(
         "--bench-repeat",

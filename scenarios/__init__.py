@@ -1,0 +1,1 @@
+"""Scenario files shipped with kneecosim (package data, found through importlib.resources)."""

@@ -1,0 +1,1 @@
+"""Sweep files shipped with kneecosim (package data, found through importlib.resources)."""
