@@ -170,9 +170,34 @@ def add_override_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stop-time", type=float, default=None, help="simulated stop time, s")
 
 
+def add_output_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--format csv|mat|parquet`` and ``--figure-format svg|pdf`` (see ``output_formats``)."""
+    from kneecosim.orchestration.output_formats import FIGURE_FORMATS, FORMATS
+
+    parser.add_argument(
+        "--format",
+        choices=list(FORMATS),
+        default="csv",
+        help="results file: csv (default, streamed), mat (MATLAB, one struct per instance) or "
+        "parquet; the units of every column are in results.json beside it",
+    )
+    parser.add_argument(
+        "--figure-format",
+        action="append",
+        choices=list(FIGURE_FORMATS),
+        help="also save the figure in this format besides figure.png (repeatable)",
+    )
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
+    from kneecosim.orchestration.output_formats import OutputFormatError, check_formats
     from kneecosim.orchestration.runner import run_scenario
 
+    figure_formats = tuple(dict.fromkeys(args.figure_format or []))
+    try:
+        check_formats(args.format, figure_formats)
+    except OutputFormatError as exc:
+        raise UsageError(str(exc)) from None
     scenario = load_any(Path(args.scenario))
     apply_stop_time(scenario, args.stop_time)
     for params_file in args.params or []:  # like the scenario file's own values: later
@@ -190,6 +215,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         overrides,
         progress=not args.quiet and sys.stderr.isatty(),
         abandon_hung_steps=True,
+        output_format=args.format,
+        figure_formats=figure_formats,
     )
     status = summary["status"]
     line = f"{scenario.name}: {status} ({summary.get('message', '')}); results in {out}"
@@ -249,6 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_output_arguments(p)
     p.set_defaults(func=_cmd_run)
 
     for name in COMMAND_MODULES:

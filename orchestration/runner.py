@@ -17,6 +17,7 @@ from kneecosim.orchestration.metrics import (
     compute_metrics,
     evaluate_criteria,
 )
+from kneecosim.orchestration.output_formats import describe_columns, write_outputs
 from kneecosim.orchestration.recorder import Recorder, write_summary
 from kneecosim.orchestration.scenario import Scenario, ScenarioError, apply_overrides
 
@@ -102,7 +103,9 @@ def _summary(scenario: Scenario, system: System, result: RunResult, rows: int) -
     return summary
 
 
-def _abandon(scenario: Scenario, out_dir: Path | None, recorder: Recorder, system: System):
+def _abandon(
+    scenario: Scenario, out_dir: Path | None, recorder: Recorder, system: System, fmt: str
+):
     """The watchdog's last resort for a step stuck in native code: keep the results, exit 1."""
 
     def on_hang(make_result) -> None:
@@ -111,6 +114,7 @@ def _abandon(scenario: Scenario, out_dir: Path | None, recorder: Recorder, syste
             recorder.close()  # whole rows: the main thread is stuck inside the FMU, not writing
             summary = _summary(scenario, system, result, len(recorder.rows))
             if out_dir is not None:
+                _write_outputs(out_dir, recorder, system, fmt)
                 write_summary(out_dir / "summary.json", summary)
             line = f"{scenario.name}: failed ({result.message}); results in {out_dir}"
             print(line, file=sys.stderr, flush=True)
@@ -122,12 +126,20 @@ def _abandon(scenario: Scenario, out_dir: Path | None, recorder: Recorder, syste
     return on_hang
 
 
+def _write_outputs(out_dir: Path, recorder: Recorder, system: System, fmt: str) -> None:
+    """results.json (units) and, unless CSV (streamed), the results file in ``fmt``."""
+    names = system.recorded_names
+    columns = describe_columns(names, lambda n: system.variable(n, "record")[1])
+    write_outputs(out_dir, recorder.arrays(), columns, fmt)
+
+
 def run_single(
     scenario: Scenario,
     out_dir: Path | None,
     resolve_fmu: FmuResolver,
     progress: bool = False,
     abandon_hung_steps: bool = False,
+    output_format: str = "csv",
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Run one scenario; return (summary, recorded arrays). Writes into out_dir if given.
 
@@ -135,6 +147,8 @@ def run_single(
     the failing step are in results.csv and the arrays. ``abandon_hung_steps`` lets the step
     watchdog end the process (exit status 1, files written) when a step is stuck in native code
     past ``simulation.step_timeout`` (for the CLI; a library caller would rather wait).
+    ``output_format`` is csv (streamed), mat or parquet (written when the run ends); each comes
+    with results.json, the units of every column (see ``output_formats``).
     """
     system = System(scenario, resolve_fmu)
     try:
@@ -146,19 +160,26 @@ def run_single(
                 f"{'have' if len(missing) > 1 else 'has'} no start value (the FMU gets NaN)"
             )
         check_metric_declarations(scenario, system.recorded_names)
-        recorder = Recorder(out_dir / "results.csv" if out_dir else None, system.recorded_names)
+        streamed = out_dir / "results.csv" if out_dir and output_format == "csv" else None
+        recorder = Recorder(streamed, system.recorded_names)
     except BaseException:
         system.free()
         raise
     update, bar = _progress_bar(scenario, progress)
-    on_hang = _abandon(scenario, out_dir, recorder, system) if abandon_hung_steps else None
+    on_hang = (
+        _abandon(scenario, out_dir, recorder, system, output_format) if abandon_hung_steps else None
+    )
     try:
         result: RunResult = system.run(recorder, update, on_hang)
     finally:
         recorder.close()
         if bar is not None:
             bar.close()
-        system.free()
+        try:
+            if out_dir is not None:  # whatever ended the run: the rows recorded and their units
+                _write_outputs(out_dir, recorder, system, output_format)
+        finally:
+            system.free()
     data = recorder.arrays()
     summary = _summary(scenario, system, result, len(recorder.rows))
     metric_error = None
@@ -187,14 +208,19 @@ def run_scenario(
     progress: bool = False,
     figure: bool = True,
     abandon_hung_steps: bool = False,
+    output_format: str = "csv",
+    figure_formats: tuple[str, ...] = (),
 ) -> dict[str, Any]:
-    """Run a scenario, or each of its ``[[cases]]`` into ``out_dir/<case>/``; draw the figure."""
+    """Run a scenario, or each of its ``[[cases]]`` into ``out_dir/<case>/``; draw the figure
+    (``figure.png``, plus ``figure.svg`` / ``figure.pdf`` for each of ``figure_formats``)."""
     overrides = overrides or {}
     wall0 = time.perf_counter()
     if not scenario.cases:
         sc = copy.deepcopy(scenario)
         apply_overrides(sc, overrides)
-        summary, data = run_single(sc, out_dir, resolve_fmu, progress, abandon_hung_steps)
+        summary, data = run_single(
+            sc, out_dir, resolve_fmu, progress, abandon_hung_steps, output_format
+        )
         runs = [(sc.name, data)] if summary["status"] == "ok" or len(data["time"]) > 1 else []
     else:
         runs, cases = [], []
@@ -204,7 +230,7 @@ def run_scenario(
             apply_overrides(sc, overrides)
             sc.name = f"{scenario.name}/{case.name}"
             case_summary, data = run_single(
-                sc, out_dir / case.name, resolve_fmu, progress, abandon_hung_steps
+                sc, out_dir / case.name, resolve_fmu, progress, abandon_hung_steps, output_format
             )
             case_summary["case"] = case.name
             case_summary["label"] = case.label
@@ -229,7 +255,8 @@ def run_scenario(
         try:
             from kneecosim.orchestration.plotting import plot_runs  # matplotlib: only when drawing
 
-            summary["figure"] = str(plot_runs(scenario.plot, runs, out_dir / "figure.png"))
+            png = plot_runs(scenario.plot, runs, out_dir / "figure.png", figure_formats)
+            summary["figure"] = str(png)
         except Exception as exc:  # noqa: BLE001 - a bad figure must not lose the results
             problem = f"{type(exc).__name__}: {exc}"
             if summary["status"] == "ok":

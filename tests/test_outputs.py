@@ -1,0 +1,170 @@
+"""Result files (issue 12 "Outputs"): units in results.json, --format csv|mat|parquet with the
+same columns, figures as PNG plus SVG/PDF, and legends kept off the data."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.io
+from fmpy import read_model_description
+
+from kneecosim.orchestration import cli
+from kneecosim.orchestration.output_formats import matlab_names
+from kneecosim.orchestration.plotting import draw_runs
+from kneecosim.orchestration.recorder import read_results
+
+SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "fes_step.toml"
+MATLAB_IDENTIFIER = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,62}$")
+
+
+def run_cli(*argv: str) -> tuple[int, str]:
+    err = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        code = cli.main(list(argv))
+    return code, err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory, resolve) -> dict[str, Path]:
+    """fes_step (2.5 s) written as csv, mat and parquet; the csv run also saves SVG and PDF."""
+    resolve("KneeJoint")  # build what the run needs up front, through the session's resolver
+    base = tmp_path_factory.mktemp("outputs")
+    out = {}
+    for fmt in ("csv", "mat", "parquet"):
+        extra = ["--figure-format", "svg", "--figure-format", "pdf"] if fmt == "csv" else []
+        out[fmt] = base / fmt
+        code, err = run_cli(
+            "run", str(SCENARIO), "--stop-time", "2.5", "--format", fmt, "--quiet",
+            "--out", str(out[fmt]), *extra,
+        )  # fmt: skip
+        assert code == 0, err
+    return out
+
+
+def test_units_sidecar_gives_each_column_the_unit_its_fmu_declares(runs, fmu_dir):
+    header = (runs["csv"] / "results.csv").read_text().splitlines()[0].split(",")
+    sidecar = json.loads((runs["csv"] / "results.json").read_text())
+    assert sidecar["file"] == "results.csv" and sidecar["format"] == "csv"
+    assert [c["name"] for c in sidecar["columns"]] == header
+    assert sidecar["rows"] == len(read_results(runs["csv"] / "results.csv")["time"])
+    by_name = {c["name"]: c for c in sidecar["columns"]}
+    assert by_name["time"]["unit"] == "s"
+    assert by_name["knee.phi"]["unit"] == "rad" and by_name["knee.phi"]["causality"] == "output"
+    # independently of the master: the unit each FMU's modelDescription.xml declares
+    knee = {
+        v.name: v for v in read_model_description(str(fmu_dir / "KneeJoint.fmu")).modelVariables
+    }
+    for name, col in by_name.items():
+        if col.get("instance") == "knee":
+            declared = knee[col["variable"]].declaredType
+            unit = knee[col["variable"]].unit or (declared.unit if declared else None)
+            assert col.get("unit") == unit, name
+
+
+def test_mat_file_has_the_csv_columns_and_values(runs):
+    csv = read_results(runs["csv"] / "results.csv")
+    mat = scipy.io.loadmat(runs["mat"] / "results.mat", simplify_cells=True)
+    assert list(mat["kneecosim_columns"]) == list(csv)  # same columns, same order
+    np.testing.assert_array_equal(mat["kneecosim_data"], np.column_stack(list(csv.values())))
+    for name, path in zip(mat["kneecosim_columns"], mat["kneecosim_matlab"]):
+        struct, _, field = path.partition(".")
+        values = mat[struct][field] if field else mat[struct]
+        np.testing.assert_array_equal(values, csv[name])
+        assert all(MATLAB_IDENTIFIER.match(p) for p in path.split("."))
+    assert mat["knee"]["phi"].shape == csv["knee.phi"].shape  # MATLAB: S.knee.phi
+    assert json.loads((runs["mat"] / "results.json").read_text())["file"] == "results.mat"
+    assert not (runs["mat"] / "results.csv").exists()
+
+
+def test_parquet_file_has_the_csv_columns_values_and_units(runs):
+    pq = pytest.importorskip("pyarrow.parquet", reason="pyarrow is in the [test] extra")
+    csv = read_results(runs["csv"] / "results.csv")
+    table = pq.read_table(runs["parquet"] / "results.parquet")
+    assert table.column_names == list(csv)
+    for name in csv:
+        np.testing.assert_array_equal(table.column(name).to_numpy(), csv[name])
+    assert table.schema.field("knee.phi").metadata[b"unit"] == b"rad"
+
+
+def test_figures_png_plus_svg_and_pdf(runs):
+    assert (runs["csv"] / "figure.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert b"<svg" in (runs["csv"] / "figure.svg").read_bytes()[:1000]
+    assert (runs["csv"] / "figure.pdf").read_bytes()[:5] == b"%PDF-"
+    assert not (runs["mat"] / "figure.svg").exists()  # only when asked
+
+
+def test_bad_format_is_refused_with_exit_2(tmp_path):
+    code, err = run_cli("run", str(SCENARIO), "--format", "xlsx", "--out", str(tmp_path / "x"))
+    assert code == 2 and "--format" in err and err.count("\n") == 1
+    code, err = run_cli("run", str(SCENARIO), "--figure-format", "gif", "--out", str(tmp_path))
+    assert code == 2 and "--figure-format" in err
+
+
+def test_matlab_names_are_valid_unique_identifiers():
+    names = ["time", "knee.phi", "a.v[1]", "a.v[2]", "a.v_1_", "2nd.x", "kneecosim_data.y"]
+    mapped = matlab_names(names)
+    assert mapped["time"] == "time" and mapped["knee.phi"] == "knee.phi"
+    assert len(set(mapped.values())) == len(names)
+    for path in mapped.values():
+        assert all(MATLAB_IDENTIFIER.match(p) for p in path.split(".")), path
+    assert mapped["2nd.x"].startswith("x2nd.")
+    assert mapped["kneecosim_data.y"].split(".")[0] != "kneecosim_data"  # no clash with the table
+    long = matlab_names(["i." + "v" * 80])["i." + "v" * 80]
+    assert len(long.split(".")[1]) == 63
+
+
+def legends_on_data(fig) -> list[str]:
+    """Labels of legends whose box overlaps a panel's plotting area."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    areas = [ax.get_window_extent(renderer) for ax in fig.axes]
+    bad = []
+    for ax in fig.axes:
+        legend = ax.get_legend()
+        if legend is None:
+            continue
+        box = legend.get_window_extent(renderer)
+        if any(box.overlaps(area) for area in areas):
+            bad.append(legend.get_texts()[0].get_text())
+    return bad
+
+
+def _runs(n: int) -> list[tuple[str, dict[str, np.ndarray]]]:
+    t = np.linspace(0.0, 10.0, 200)
+    return [
+        (f"case {k}", {"time": t, "a.x": np.sin(t + k), "a.ref": np.ones_like(t)}) for k in range(n)
+    ]
+
+
+@pytest.mark.parametrize("place", ["right", "below"])
+def test_legends_are_kept_off_the_data(place):
+    import matplotlib.pyplot as plt
+
+    layout = {
+        "panels": [
+            {"signals": ["a.ref", "a.x"], "shared": ["a.ref"], "legend": place},
+            {"signals": ["a.x"], "legend": place},
+        ]
+    }
+    fig = draw_runs(layout, _runs(9))
+    assert legends_on_data(fig) == []
+    # the second panel repeats the first's runs and colours: one legend only
+    assert sum(ax.get_legend() is not None for ax in fig.axes) == 1
+    plt.close(fig)
+
+
+def test_a_legend_on_the_data_is_detected():
+    import matplotlib.pyplot as plt
+
+    fig = draw_runs({"panels": [{"signals": ["a.x"], "legend": "none"}]}, _runs(3))
+    fig.axes[0].legend(loc="upper right")
+    assert legends_on_data(fig) == ["case 0"]
+    plt.close(fig)
+    with pytest.raises(ValueError, match="legend = 'upper right'"):
+        draw_runs({"panels": [{"signals": ["a.x"], "legend": "upper right"}]}, _runs(1))
