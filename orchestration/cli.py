@@ -193,7 +193,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     )
     status = summary["status"]
     line = f"{scenario.name}: {status} ({summary.get('message', '')}); results in {out}"
-    print(line, file=sys.stdout if status == "ok" else sys.stderr, flush=True)
+    ended_normally = status in ("ok", "terminated")
+    print(line, file=sys.stdout if ended_normally else sys.stderr, flush=True)
     for case in summary.get("cases", [summary]):
         if DEBUG and case.get("traceback"):  # a bug in the master stopped the run
             print(case["traceback"], file=sys.stderr, end="")
@@ -204,7 +205,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             shown = f"{value:.4g}" if isinstance(value, float) else str(value)
             prefix = f"[{case['case']}] " if "case" in case else ""
             print(f"  {mark} {prefix}{crit['label']}: {shown}")
-    return 0 if status == "ok" else 1
+    return 0 if ended_normally else 1
 
 
 def make_output_folder(out: Path) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ctypes
 import importlib
+import math
 import shutil
 import sys
 from dataclasses import dataclass
@@ -21,7 +22,7 @@ from fmpy.model_description import ModelDescription, ScalarVariable
 FMI_OK, FMI_WARNING, FMI_DISCARD, FMI_ERROR, FMI_FATAL, FMI_PENDING = range(6)
 STATUS_NAMES = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 
-REAL_TYPES = ("Real", "Float64")  # FMI 3 Float32 is kind "float32": not connectable (no buffer)
+REAL_TYPES = ("Real", "Float64", "Float32")
 INTEGER_TYPES = (
     "Integer",
     "Int8",
@@ -44,6 +45,32 @@ PYTHONFMU_FAULT_CATEGORIES = (
     "logStatusError",
     "logStatusFatal",
 )
+
+
+#: fmpy's accessor suffix (``get<suffix>`` / ``set<suffix>``) of each FMI type, per FMI version.
+FMI2_ACCESSORS = {
+    "Real": "Real",
+    "Integer": "Integer",
+    "Enumeration": "Integer",
+    "Boolean": "Boolean",
+    "String": "String",
+}
+FMI3_ACCESSORS = {
+    **{t: t for t in ("Float64", "Float32", *INTEGER_TYPES[1:], "Boolean", "String", "Binary")},
+    "Enumeration": "Int64",
+}
+
+
+class TerminationRequest(Exception):
+    """An FMU asked to end the simulation (FMI 2 fmi2Terminated, FMI 3 terminateSimulation).
+
+    Not a failure: the master ends the run normally at ``sim_time``, the time the instance
+    reached.
+    """
+
+    def __init__(self, instance: str, sim_time: float) -> None:
+        self.instance, self.sim_time = instance, sim_time
+        super().__init__(f"terminated by instance {instance} at t={sim_time:.6g} s")
 
 
 class FmiError(RuntimeError):
@@ -72,11 +99,11 @@ class Variable:
     max: float | None
     description: str | None
     fmi_type: str = "Real"  # the type element: Real/Integer/... (FMI 2), Float64/Int32/... (FMI 3)
+    size: int = 1  # number of elements: 1 for a scalar, the product of the dimensions of an array
+    is_array: bool = False  # an FMI 3 array (recorded element-wise as name[1], name[2], ...)
 
 
 def _kind(var: ScalarVariable) -> str:
-    if getattr(var, "dimensions", None):  # an FMI 3 array: not a scalar the master can move
-        return "array"
     if var.type in REAL_TYPES:
         return "real"
     if var.type in INTEGER_TYPES or var.type == "Enumeration":
@@ -95,8 +122,21 @@ def _to_float(value: Any) -> float | None:
         return None
 
 
-def _variable(var: ScalarVariable) -> Variable:
+def _array_size(var: ScalarVariable, by_vr: dict[int, ScalarVariable]) -> int:
+    """Number of elements of an FMI 3 array: the product of its dimensions, each a fixed
+    ``start`` or the start value of a structural parameter."""
+    size = 1
+    for dim in var.dimensions:
+        if dim.start is not None:
+            size *= int(dim.start)
+        else:
+            size *= int(by_vr[dim.valueReference].start)
+    return size
+
+
+def _variable(var: ScalarVariable, by_vr: dict[int, ScalarVariable]) -> Variable:
     unit = var.declaredType.unit if var.unit is None and var.declaredType is not None else var.unit
+    dims = getattr(var, "dimensions", None)
     return Variable(
         name=var.name,
         vr=var.valueReference,
@@ -109,6 +149,8 @@ def _variable(var: ScalarVariable) -> Variable:
         max=_to_float(var.max),
         description=var.description,
         fmi_type=var.type,
+        size=_array_size(var, by_vr) if dims else 1,
+        is_array=bool(dims),
     )
 
 
@@ -121,8 +163,9 @@ class FmuFile:
         if self.description.coSimulation is None:
             raise ValueError(f"{self.path}: the FMU does not support co-simulation")
         self.fmi_version = self.description.fmiVersion
+        by_vr = {v.valueReference: v for v in self.description.modelVariables}
         self.variables: dict[str, Variable] = {
-            v.name: _variable(v) for v in self.description.modelVariables
+            v.name: _variable(v, by_vr) for v in self.description.modelVariables
         }
         self.dependencies: dict[str, list[str] | None] = {}
         for unknown in self.description.outputs:
@@ -202,6 +245,7 @@ class Slave:
             instanceName=instance_name,
         )
         self._fmi3 = fmu.fmi_version.startswith("3")
+        self._pythonfmu = (fmu.description.generationTool or "").startswith("PythonFMU")
         if self._fmi3:
             from fmpy.fmi3 import FMU3Slave
 
@@ -230,7 +274,7 @@ class Slave:
             self._callbacks = callbacks
             # loggingOn: without it pythonfmu forwards no message at all, not even the Fatal one.
             self._instantiate(callbacks=callbacks, loggingOn=True)
-            if (fmu.description.generationTool or "").startswith("PythonFMU"):
+            if self._pythonfmu:
                 # Keep its OK-level chatter out; "" is the category of pythonfmu's own errors.
                 self._slave.setDebugLogging(True, [*PYTHONFMU_FAULT_CATEGORIES, ""])
             fns = self._slave._functions
@@ -352,58 +396,105 @@ class Slave:
             self._check("fmi2SetReal", status)
 
     def do_step(self, t: float, h: float) -> None:
+        """One communication step from ``t`` to ``t + h``.
+
+        Raises :class:`TerminationRequest` when the FMU asks to end the simulation (FMI 3
+        terminateSimulation; FMI 2 fmi2Discard with fmi2Terminated), :class:`FmiError` when the
+        step fails.
+        """
         if self._fmi3:
             # (eventHandlingNeeded, terminateSimulation, earlyReturn, lastSuccessfulTime); with
             # eventModeUsed and earlyReturnAllowed false only terminateSimulation can matter.
             result = self._guard("fmi3DoStep", self._slave.doStep, t, h)
             if result and result[1]:
-                raise FmiError(
-                    self.name,
-                    "fmi3DoStep",
-                    FMI_DISCARD,
-                    f"the FMU asked to terminate the simulation at t={t + h:.6g} s "
-                    f"{self.fault_message()}".strip(),
-                )
+                raise TerminationRequest(self.name, t + h)
             return
         status = self._do_step(self._component, t, h, 1)
         if status > FMI_WARNING:
-            self._check("fmi2DoStep", status)
+            self.step_failed(status, t)
+
+    def step_failed(self, status: int, t: float) -> None:
+        """Raise what an FMI 2 fmi2DoStep ``status`` above Warning from ``t`` means: the FMU's
+        request to terminate (Discard with fmi2Terminated true) or an :class:`FmiError`."""
+        error = FmiError(self.name, "fmi2DoStep", status, self.fault_message())
+        if status == FMI_DISCARD and not self._fmi3:
+            ended = self._terminated_at()
+            if ended is not None:
+                raise TerminationRequest(self.name, ended if ended > t else t)
+        self.worst_status = max(self.worst_status, status)
+        raise error
+
+    def _terminated_at(self) -> float | None:
+        """After an FMI 2 Discard: fmi2LastSuccessfulTime if fmi2Terminated is true, else None.
+
+        An FMU that implements neither status function (many return fmi2Error) did not ask to
+        terminate: the Discard stays a failure. So does a PythonFMU one: its runtime (cppfmu)
+        answers fmi2Terminated = true after every step its slave failed, so the answer does not
+        tell a request from a fault.
+        """
+        from fmpy.fmi1 import FMICallException
+        from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
+
+        if self._pythonfmu:
+            return None
+        try:
+            if not self._slave.getBooleanStatus(fmi2Terminated):
+                return None
+        except FMICallException:
+            return None
+        try:
+            return float(self._slave.getRealStatus(fmi2LastSuccessfulTime))
+        except FMICallException:
+            return -math.inf  # terminated, time unknown: the start of the step
+
+    def _accessor(self, var_type: str) -> str:
+        table = FMI3_ACCESSORS if self._fmi3 else FMI2_ACCESSORS
+        try:
+            return table[var_type]
+        except KeyError:
+            raise ValueError(
+                f"FMI {self.fmu.fmi_version} type {var_type} has no value access"
+            ) from None
+
+    def get_values(self, var_type: str, vrs: list[int], n_values: int | None = None) -> list:
+        """Values of ``vrs`` of one FMI type (strings decoded); ``n_values`` for FMI 3 arrays."""
+        suffix = self._accessor(var_type)
+        fn = getattr(self._slave, f"get{suffix}")
+        if self._fmi3:
+            values = self._guard(f"fmi3Get{suffix}", fn, list(vrs), n_values)
+        else:
+            values = self._guard(f"fmi2Get{suffix}", fn, list(vrs))
+        if suffix == "String":
+            return [v.decode("utf-8") if isinstance(v, bytes) else v for v in values]
+        if suffix == "Boolean":
+            return [bool(v) for v in values]
+        return list(values)
+
+    def set_values(self, var_type: str, vrs: list[int], values: list) -> None:
+        """Set ``vrs`` of one FMI type to ``values`` (fmpy encodes strings as UTF-8)."""
+        suffix = self._accessor(var_type)
+        prefix = "fmi3Set" if self._fmi3 else "fmi2Set"
+        self._guard(f"{prefix}{suffix}", getattr(self._slave, f"set{suffix}"), list(vrs), values)
 
     def set_value(self, var: Variable, value: Any) -> None:
-        """Set one variable of any type (start values, events, overrides)."""
-        s = self._slave
+        """Set one scalar variable of any type (start values, events, overrides)."""
         if var.kind == "real":
-            fn = s.setFloat64 if self._fmi3 else s.setReal
-            self._guard("setReal", fn, [var.vr], [float(value)])
+            value = float(value)
         elif var.kind == "integer":
-            fn = getattr(s, f"set{self._int_type(var)}") if self._fmi3 else s.setInteger
-            self._guard("setInteger", fn, [var.vr], [int(value)])
+            value = int(value)
         elif var.kind == "boolean":
-            self._guard("setBoolean", s.setBoolean, [var.vr], [bool(value)])
+            value = bool(value)
         elif var.kind == "string":
-            self._guard("setString", s.setString, [var.vr], [str(value)])
+            value = str(value)
         else:
             raise ValueError(f"variable '{var.name}' has unsupported type {var.kind}")
+        self.set_values(var.fmi_type, [var.vr], [value])
 
     def get_value(self, var: Variable) -> Any:
-        s = self._slave
-        if var.kind == "real":
-            fn = s.getFloat64 if self._fmi3 else s.getReal
-            return self._guard("getReal", fn, [var.vr])[0]
-        if var.kind == "integer":
-            fn = getattr(s, f"get{self._int_type(var)}") if self._fmi3 else s.getInteger
-            return self._guard("getInteger", fn, [var.vr])[0]
-        if var.kind == "boolean":
-            return bool(self._guard("getBoolean", s.getBoolean, [var.vr])[0])
-        if var.kind == "string":
-            value = self._guard("getString", s.getString, [var.vr])[0]
-            return value.decode("utf-8") if isinstance(value, bytes) else value
-        raise ValueError(f"variable '{var.name}' has unsupported type {var.kind}")
-
-    @staticmethod
-    def _int_type(var: Variable) -> str:
-        """fmpy's FMI 3 accessor suffix for an integer variable (enumerations are Int64)."""
-        return "Int64" if var.fmi_type == "Enumeration" else var.fmi_type
+        """The value of one scalar variable of any type."""
+        if var.kind not in ("real", "integer", "boolean", "string"):
+            raise ValueError(f"variable '{var.name}' has unsupported type {var.kind}")
+        return self.get_values(var.fmi_type, [var.vr])[0]
 
     # -- FMU state (rollback); FMI 2 spells it FMUstate, FMI 3 FMUState ----------------------
     def get_state(self) -> Any:

@@ -21,6 +21,10 @@ from kneecosim.orchestration.recorder import Recorder, write_summary
 from kneecosim.orchestration.scenario import Scenario, ScenarioError, apply_overrides
 
 
+#: Run statuses that are no failure: the stop time reached, or an FMU asked to end the run.
+ENDED_NORMALLY = ("ok", "terminated")
+
+
 def _progress_bar(scenario: Scenario, enabled: bool) -> tuple[Callable[[float], None] | None, Any]:
     if not enabled:
         return None, None
@@ -78,6 +82,7 @@ def _summary(scenario: Scenario, system: System, result: RunResult, rows: int) -
         "failed_instance": result.failed_instance,
         "failed_time": result.failed_time,
         "fault": result.fault,
+        "terminated_by": result.terminated_by,
         "start_time": scenario.start_time,
         "stop_time": scenario.stop_time,
         "end_time": result.end_time,
@@ -95,7 +100,7 @@ def _summary(scenario: Scenario, system: System, result: RunResult, rows: int) -
             f"input {n} is not connected and has no start value" for n in system.unconnected_inputs
         ],
     }
-    if result.status != "ok":
+    if result.status not in ENDED_NORMALLY:
         summary["fmu_log"] = result.fmu_log
         if result.traceback:
             summary["traceback"] = result.traceback
@@ -162,7 +167,7 @@ def run_single(
     data = recorder.arrays()
     summary = _summary(scenario, system, result, len(recorder.rows))
     metric_error = None
-    if result.status == "ok":
+    if result.status in ENDED_NORMALLY:
         try:
             metrics = compute_metrics(scenario.metrics, data)
             summary["metrics"] = metrics
@@ -195,7 +200,8 @@ def run_scenario(
         sc = copy.deepcopy(scenario)
         apply_overrides(sc, overrides)
         summary, data = run_single(sc, out_dir, resolve_fmu, progress, abandon_hung_steps)
-        runs = [(sc.name, data)] if summary["status"] == "ok" or len(data["time"]) > 1 else []
+        ok = summary["status"] in ENDED_NORMALLY
+        runs = [(sc.name, data)] if ok or len(data["time"]) > 1 else []
     else:
         runs, cases = [], []
         for case in scenario.cases:
@@ -212,7 +218,7 @@ def run_scenario(
             runs.append((case.label, data))
             if case_summary["status"] == "interrupted":
                 break  # Ctrl-C ends the whole command, not one case
-        failed = [c for c in cases if c["status"] != "ok"]
+        failed = [c for c in cases if c["status"] not in ENDED_NORMALLY]
         summary = {
             "scenario": scenario.name,
             "file": scenario.where,
@@ -232,7 +238,7 @@ def run_scenario(
             summary["figure"] = str(plot_runs(scenario.plot, runs, out_dir / "figure.png"))
         except Exception as exc:  # noqa: BLE001 - a bad figure must not lose the results
             problem = f"{type(exc).__name__}: {exc}"
-            if summary["status"] == "ok":
+            if summary["status"] in ENDED_NORMALLY:
                 raise ScenarioError(f"{scenario.where}: [plot]: {problem}") from exc
             warn(f"{scenario.where}: no figure of the failed run ({type(exc).__name__}: {exc})")
         write_summary(out_dir / "summary.json", summary)

@@ -147,9 +147,9 @@ BAD_INPUTS = [
         expect=(SCN, "a.angle -> b.angle", "b.angle is an output, not an input"),
     ),
     BadInput(
-        "connection: type mismatch",
-        replace=(('"a.angle -> b.angle_in"', '"a.count -> b.angle_in"'),),
-        expect=(SCN, "a.count -> b.angle_in", "type mismatch (integer -> real)"),
+        "connection: type mismatch",  # Real -> Integer would lose values (Integer -> Real not)
+        replace=(('"a.angle -> b.angle_in"', '"a.angle -> b.count_in"'),),
+        expect=(SCN, "a.angle -> b.count_in", "type mismatch (real -> integer)", "lose values"),
     ),
     BadInput(
         "connection: unit mismatch",

@@ -66,7 +66,7 @@ def run_bare(
     plan = []
     for c in system.order:  # everything looked up once: the loop is only the calls
         handle, set_real, get_real, do_step, _ = c.slave.raw_fmi2()
-        inputs, outputs = c.inputs, c.outputs
+        inputs, outputs = c.ports.inputs, c.ports.outputs
         plan.append(
             (
                 c.multiple,
@@ -75,7 +75,7 @@ def run_bare(
                 set_real,
                 get_real,
                 do_step,
-                [(src.outputs.values, idx) for src, idx in c.input_sources],
+                list(c.ports.input_sources),
                 None if inputs is None else (inputs.vrs, inputs.n, inputs.values),
                 None if outputs is None else (outputs.vrs, outputs.n, outputs.values),
             )

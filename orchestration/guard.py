@@ -1,0 +1,90 @@
+"""Ctrl-C and the step watchdog around one run (:class:`RunGuard`)."""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+
+class StepTimeout(Exception):
+    """Raised in the main thread by the watchdog when a step overruns simulation.step_timeout.
+
+    An Exception, so a kneecosim FMU running Python code catches it and reports the step as
+    failed (fmi2Discard) instead of letting pythonfmu turn it into fmi2Fatal.
+    """
+
+
+class RunGuard:
+    """Ctrl-C and step-timeout handling around one run (main thread only; else inactive).
+
+    Ctrl-C only sets ``stop[0]``; the loop checks it once per step and ends the run cleanly (a
+    second Ctrl-C raises KeyboardInterrupt at once, e.g. to break a step stuck in Python code).
+    With a timeout, the loop writes the wall-clock start of each doStep and its instance into
+    ``watch``; a watchdog thread polls it and, once a step overruns, sends SIGALRM to the main
+    thread, whose handler raises :class:`StepTimeout` in whatever Python code runs there (the
+    FMU's, or the master's). A step stuck in native code does not see that: after a grace
+    period the watchdog calls ``on_hang``.
+    """
+
+    def __init__(self, timeout: float | None) -> None:
+        self.timeout = timeout
+        self.stop = [False]
+        self.watch: list[Any] = [0.0, None]  # [perf_counter at doStep start or 0.0, instance]
+        self.timed_out: tuple[str, float] | None = None  # (instance, overrun) once fired
+        self._fired_for = 0.0
+        self._previous: dict[int, Any] = {}
+        self._done = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self, hang_result: Callable[[], Any], on_hang: Any) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            return
+        self._previous[signal.SIGINT] = signal.signal(signal.SIGINT, self._on_sigint)
+        if self.timeout is None or not hasattr(signal, "pthread_kill"):
+            return
+        self._previous[signal.SIGALRM] = signal.signal(signal.SIGALRM, self._on_alarm)
+        self._thread = threading.Thread(
+            target=self._watch,
+            args=(threading.main_thread().ident, hang_result, on_hang),
+            name="kneecosim-step-watchdog",
+            daemon=True,
+        )
+        self._thread.start()
+
+    def close(self) -> None:
+        self._done.set()
+        if self._thread is not None:
+            self._thread.join()
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous.clear()
+
+    def _on_sigint(self, signum: int, frame: Any) -> None:
+        if self.stop[0]:
+            raise KeyboardInterrupt
+        self.stop[0] = True
+
+    def _on_alarm(self, signum: int, frame: Any) -> None:
+        started = self.watch[0]
+        if started and started == self._fired_for:  # still the step that overran
+            raise StepTimeout(f"doStep overran simulation.step_timeout = {self.timeout} s")
+
+    def _watch(self, main_ident: int, hang_result: Callable[[], Any], on_hang: Any) -> None:
+        timeout = float(self.timeout or 0.0)
+        grace = max(1.0, timeout)
+        poll = min(max(timeout / 4, 0.01), 0.25)
+        while not self._done.wait(poll):
+            started, instance = self.watch[0], self.watch[1]
+            if not started:
+                continue
+            late = time.perf_counter() - started
+            if late > timeout and self._fired_for != started:
+                self._fired_for = started
+                self.timed_out = (str(instance), late)
+                signal.pthread_kill(main_ident, signal.SIGALRM)
+            elif late > timeout + grace and self._fired_for == started and on_hang is not None:
+                on_hang(hang_result)
+                return
