@@ -20,7 +20,6 @@ from kneecosim.orchestration.metrics import (
 from kneecosim.orchestration.recorder import Recorder, write_summary
 from kneecosim.orchestration.scenario import Scenario, ScenarioError, apply_overrides
 
-
 #: Run statuses that are no failure: the stop time reached, or an FMU asked to end the run.
 ENDED_NORMALLY = ("ok", "terminated")
 
