@@ -21,6 +21,7 @@ import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
 from kneecosim.fmus.model_description import postprocess_fmu
+from kneecosim.fmus.native_twins import TWINS, build_twin_fmu
 
 PACKAGE_ROOT = Path(__file__).resolve().parent.parent  # holds kneecosim/, models/, fmus/
 SOURCE_DIRS = {
@@ -44,6 +45,10 @@ ADAPTERS: dict[str, str] = {
 
 #: Native C FMUs: name -> C source in fmus/native/; its interface is its ADAPTERS entry's Vars.
 NATIVE_SOURCES: dict[str, str] = {"KneeJointC": "knee_joint.c"}
+
+# The native twins of the other blocks (kneecosim.fmus.native_twins, issue 16).
+ADAPTERS.update({n: ADAPTERS[t.python_fmu] for n, t in TWINS.items()})
+NATIVE_SOURCES.update({n: t.source for n, t in TWINS.items()})
 
 BUILD_OPTIONS = dict(
     needsExecutionTool=False,
@@ -123,6 +128,10 @@ def build_fmu(name: str, build_dir: Path | None = None, force: bool = False) -> 
     stamp = build_dir / f"{name}.fmu.sha256"
     wanted = source_hash()
     if not force and fmu_path.exists() and stamp.exists() and stamp.read_text() == wanted:
+        return fmu_path
+    if name in TWINS:
+        build_twin_fmu(name, cls, fmu_path)
+        stamp.write_text(wanted)
         return fmu_path
     if name in NATIVE_SOURCES:
         from kneecosim.fmus.native_fmu import build_native_fmu
