@@ -31,6 +31,7 @@ COMMAND_MODULES: list[str] = [
     "kneecosim.tools.geometry",
     "kneecosim.tools.report",
     "kneecosim.tools.identify",
+    "kneecosim.tools.catalogue",
 ]
 
 
