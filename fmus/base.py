@@ -37,7 +37,10 @@ class Var:
     min: float | None = None
     max: float | None = None
     tunable: bool = False  # parameters only: may change between steps
-    depends_on: tuple[str, ...] = ()  # outputs only: inputs it depends on directly
+    #: Outputs only: the inputs it depends on directly, i.e. that fmi2GetReal recomputes it from.
+    #: BlockAdapter's getters return the values of the last step (sample-and-hold), so an
+    #: adapter declares none unless it overrides the getter; tests/test_dependencies.py checks.
+    depends_on: tuple[str, ...] = ()
 
     @property
     def kind(self) -> str:

@@ -1,4 +1,9 @@
-"""DemarQuadriceps FMU: the stimulated quadriceps of docs/physics.md §2 ([FES] eqs. 4, 8)."""
+"""DemarQuadriceps FMU: the stimulated quadriceps of docs/physics.md §2 ([FES] eqs. 4, 8).
+
+Sample-and-hold: every output (force, torque, Kc, Fc, alpha, u_ch_now) is the state or the value at
+the end of the last step; fmi2GetReal after setting pulse_width returns it unchanged, so no output
+declares a direct dependency on an input.
+"""
 
 from __future__ import annotations
 
@@ -77,7 +82,6 @@ class DemarQuadriceps(BlockAdapter):
             "Recruited fraction acting now",
             0,
             1,
-            depends_on=("pulse_width",),
         ),
         Var("u_ch_now", "output", 0.0, "1/s", "Chemical control acting now"),
     )

@@ -1,4 +1,9 @@
-"""EmgTorqueEstimator FMU: raw EMG -> 8 Hill-type muscles -> wearer knee torque ([AAN] II.A)."""
+"""EmgTorqueEstimator FMU: raw EMG -> 8 Hill-type muscles -> wearer knee torque ([AAN] II.A).
+
+Sample-and-hold: every output (tau_h, tau_hd, the activations a_*) is computed in the step from the
+inputs of that step (EMG filters, activation, muscle forces at phi, dphi) and held until the next;
+fmi2GetReal does not recompute them, so they declare no direct dependency on an input.
+"""
 
 from __future__ import annotations
 
@@ -135,7 +140,6 @@ class EmgTorqueEstimator(BlockAdapter):
             0.0,
             "N.m",
             "Estimated muscle torque (extension +)",
-            depends_on=("phi", "dphi"),
         ),
         Var(
             "tau_hd",
@@ -143,7 +147,6 @@ class EmgTorqueEstimator(BlockAdapter):
             0.0,
             "N.m",
             "Passive damping part of tau_h",
-            depends_on=("phi", "dphi"),
         ),
         *(Var(f"a_{m}", "output", 0.0, "1", f"Activation of {m}", 0, 1) for m in MUSCLE_NAMES),
     )

@@ -1,4 +1,9 @@
-"""FesController FMU: IOFL + MPC or pole placement choosing the stimulation ([FES] section 3)."""
+"""FesController FMU: IOFL + MPC or pole placement choosing the stimulation ([FES] section 3).
+
+Sample-and-hold: every output (alpha, pulse_width, v, solve_time, fault) is computed in the step
+(the MPC solve at each controller sample) and held until the next one. fmi2GetReal returns the held
+values, so no output declares a direct dependency on an input (ModelStructure ``dependencies=""``).
+"""
 
 from __future__ import annotations
 
@@ -27,7 +32,6 @@ _P = DEFAULT_POLE_PLACEMENT.poles
 
 
 #: The command is computed in the step from these inputs (direct feedthrough).
-_COMMAND_INPUTS = ("phi_ref", "dphi_ref", "ddphi_ref", "dddphi_ref", "phi", "dphi", "Kc", "Fc")
 
 
 class FesController(BlockAdapter):
@@ -129,7 +133,6 @@ class FesController(BlockAdapter):
             "Recruitment command",
             0.0,
             1.0,
-            depends_on=_COMMAND_INPUTS,
         ),
         Var(
             "pulse_width",
@@ -139,7 +142,6 @@ class FesController(BlockAdapter):
             "Pulse width from the inverse recruitment curve",
             0.0,
             1e-3,
-            depends_on=_COMMAND_INPUTS,
         ),
         Var("v", "output", 0.0, "rad/s3", "Linearised input v = y'''"),
         Var(

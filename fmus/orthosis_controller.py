@@ -1,4 +1,9 @@
-"""OrthosisController FMU: [AAN] assistance-as-needed passivity-based law (eqs. 10-11)."""
+"""OrthosisController FMU: [AAN] assistance-as-needed passivity-based law (eqs. 10-11).
+
+Sample-and-hold: every output (tau_e, lam, s, error, fault) is computed in the step from that step's
+inputs and held until the next (the controller of a real orthosis samples at 1 kHz); fmi2GetReal
+does not recompute them, so they declare no direct dependency on an input.
+"""
 
 from __future__ import annotations
 
@@ -50,7 +55,6 @@ class OrthosisController(BlockAdapter):
             "Orthosis motor torque (extension +)",
             -1e3,
             1e3,
-            depends_on=("phi", "dphi", "phi_ref", "dphi_ref", "ddphi_ref", "tau_h", "tau_hd"),
         ),
         Var(
             "lam",
@@ -58,7 +62,6 @@ class OrthosisController(BlockAdapter):
             _G.lambda0,
             "1/s",
             "Adaptive lambda of eq. (11)",
-            depends_on=("phi", "phi_ref", "tau_h", "tau_hd"),
         ),
         Var(
             "s",
@@ -66,7 +69,6 @@ class OrthosisController(BlockAdapter):
             0.0,
             "rad/s",
             "Sliding variable s = e' + lambda e ([AAN] theta)",
-            depends_on=("phi", "dphi", "phi_ref", "dphi_ref", "tau_h", "tau_hd"),
         ),
         Var(
             "error",
@@ -74,7 +76,6 @@ class OrthosisController(BlockAdapter):
             0.0,
             "rad",
             "Tracking error phi - phi_ref",
-            depends_on=("phi", "phi_ref"),
         ),
         Var("fault", "output", False, description="true when the last input was invalid"),
     )

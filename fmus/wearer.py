@@ -1,4 +1,9 @@
-"""Wearer FMU: a simulated person in the orthosis, producing true knee torque and raw EMG."""
+"""Wearer FMU: a simulated person in the orthosis, producing true knee torque and raw EMG.
+
+Sample-and-hold: every output (tau, tau_d, tau_intended, emg_1..4) is computed in the step and held
+until the next; fmi2GetReal does not recompute them, so they declare no direct dependency on an
+input.
+"""
 
 from __future__ import annotations
 
@@ -84,11 +89,8 @@ class Wearer(BlockAdapter):
             0.0,
             "N.m",
             "True muscle torque on the knee (extension +)",
-            depends_on=("phi", "dphi"),
         ),
-        Var(
-            "tau_d", "output", 0.0, "N.m", "Passive damping part of tau", depends_on=("phi", "dphi")
-        ),
+        Var("tau_d", "output", 0.0, "N.m", "Passive damping part of tau"),
         Var("tau_intended", "output", 0.0, "N.m", "Active torque the wearer intends"),
         *(
             Var(f"emg_{k}", "output", 0.0, "mV", f"Raw EMG of electrode {k}")
