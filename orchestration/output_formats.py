@@ -165,6 +165,10 @@ def write_units(out_dir: Path, columns: Sequence[Column], output_format: str, ro
 
 
 def _column_array(values: np.ndarray) -> np.ndarray:
+    """Floats as floats, integers as integers (int64 / uint64 kept exact), strings as text."""
+    array = np.asarray(values)
+    if array.dtype.kind in "iuf":
+        return array
     try:
         return np.asarray(values, dtype=float)
     except (TypeError, ValueError):  # strings (FMI String variables): kept as text
@@ -186,7 +190,10 @@ def write_mat(path: Path, data: dict[str, np.ndarray], columns: Sequence[Column]
             content.setdefault(struct, {})[field] = values
         else:
             content[struct] = values
-        matrix.append(values if values.dtype != object else np.full(len(values), np.nan))
+        # the one-matrix view is float: text is NaN there (it is in its struct field)
+        matrix.append(
+            values.astype(float) if values.dtype != object else np.full(len(values), np.nan)
+        )
     content["kneecosim_columns"] = np.array([c.name for c in columns], dtype=object)
     content["kneecosim_units"] = np.array([c.unit or "" for c in columns], dtype=object)
     content["kneecosim_matlab"] = np.array([c.matlab for c in columns], dtype=object)

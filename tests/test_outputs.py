@@ -168,3 +168,26 @@ def test_a_legend_on_the_data_is_detected():
     plt.close(fig)
     with pytest.raises(ValueError, match="legend = 'upper right'"):
         draw_runs({"panels": [{"signals": ["a.x"], "legend": "upper right"}]}, _runs(1))
+
+
+def test_mat_and_parquet_keep_integers_exact_and_strings_as_text(tmp_path):
+    from types import SimpleNamespace
+
+    from kneecosim.orchestration.output_formats import describe_columns, write_outputs
+
+    pq = pytest.importorskip("pyarrow.parquet", reason="pyarrow is in the [test] extra")
+    data = {
+        "time": np.array([0.0, 1.0]),
+        "a.s": np.array(["on", "off"], dtype=object),
+        "a.n": np.array([2**60 + 1, 3], dtype=np.int64),
+    }
+    var = SimpleNamespace(unit=None, description="", causality="output", fmi_type="Int64")
+    columns = describe_columns(["a.s", "a.n"], lambda name: var)
+    write_outputs(tmp_path, data, columns, "mat")
+    write_outputs(tmp_path, data, columns, "parquet")
+    mat = scipy.io.loadmat(tmp_path / "results.mat", simplify_cells=True)
+    assert list(mat["a"]["s"]) == ["on", "off"] and int(mat["a"]["n"][0]) == 2**60 + 1
+    table = pq.read_table(tmp_path / "results.parquet").to_pydict()
+    assert table["a.s"] == ["on", "off"] and table["a.n"] == [2**60 + 1, 3]
+    units = json.loads((tmp_path / "results.json").read_text())["columns"]
+    assert "unit" not in units[1] and units[0]["unit"] == "s"  # none declared: no unit key
