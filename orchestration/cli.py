@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import math
 import sys
 import traceback
 from pathlib import Path
@@ -18,9 +17,9 @@ from kneecosim import __version__
 from kneecosim.orchestration.scenario import (
     ScenarioError,
     apply_overrides,
-    check_times,
     load_scenario,
     parse_override,
+    with_stop_time,
 )
 
 #: Modules under kneecosim.orchestration that add sub-commands with ``register(subparsers)``.
@@ -107,55 +106,17 @@ SCENARIO_LOADERS: dict[str, Any] = {".toml": load_scenario, ".ssp": _load_ssp}
 
 
 def load_params_file(path: Path, scenario) -> dict[str, Any]:
-    """``--params FILE``: TOML of ``"instance.variable" = value`` (or ``[instance]`` tables)
-    start-value overrides for components of ``scenario``; one-line UsageError otherwise."""
-    import tomllib
+    """``--params FILE``: start values for components of ``scenario`` (see params_file)."""
+    from kneecosim.orchestration.params_file import load_params_file as load
 
-    from kneecosim.orchestration.scenario import toml_error_line
-
-    if not path.is_file():
-        raise UsageError(f"--params {path}: no such file")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise UsageError(f"--params {path}: not a UTF-8 text file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UsageError(f"--params {toml_error_line(path, exc)}") from None
-    flat: dict[str, Any] = {}
-    pending = list(data.items())
-    while pending:
-        key, value = pending.pop(0)
-        if isinstance(value, dict):
-            pending.extend((f"{key}.{k}", v) for k, v in value.items())
-        elif isinstance(value, (bool, int, float, str)):
-            flat[key] = value
-        else:
-            raise UsageError(
-                f"--params {path}: {key}: a start value must be a number, boolean or string"
-            )
-    for key in flat:
-        instance = key.split(".", 1)[0]
-        if "." not in key or instance not in scenario.components:
-            raise UsageError(
-                f"--params {path}: {key}: not 'instance.variable' of a component of "
-                f"{scenario.where} (components: {', '.join(scenario.components)})"
-            )
-    return flat
+    return load(path, scenario)
 
 
-def apply_stop_time(scenario: Any, stop_time: float | None) -> None:
-    """``--stop-time``: a new, checked stop time (None: keep the scenario's)."""
+def apply_stop_time(scenario: Any, stop_time: float | None) -> Any:
+    """``--stop-time``: a new scenario with a checked stop time (None: the same scenario)."""
     if stop_time is None:
-        return
-    if not math.isfinite(stop_time) or stop_time <= scenario.start_time:
-        raise UsageError(
-            f"--stop-time {stop_time} must be after the start time {scenario.start_time}"
-        )
-    scenario.stop_time = stop_time
-    try:
-        check_times(scenario)
-    except ScenarioError as exc:
-        raise UsageError(f"--stop-time {stop_time}: {exc}") from None
+        return scenario
+    return with_stop_time(scenario, stop_time)
 
 
 def add_override_arguments(parser: argparse.ArgumentParser) -> None:
@@ -173,11 +134,10 @@ def add_override_arguments(parser: argparse.ArgumentParser) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     from kneecosim.orchestration.runner import run_scenario
 
-    scenario = load_any(Path(args.scenario))
-    apply_stop_time(scenario, args.stop_time)
+    scenario = apply_stop_time(load_any(Path(args.scenario)), args.stop_time)
     for params_file in args.params or []:  # like the scenario file's own values: later
         # files, then a case's set, then --set win
-        apply_overrides(
+        scenario = apply_overrides(
             scenario, load_params_file(Path(params_file), scenario), where=f"--params {params_file}"
         )
     overrides = parse_overrides(args.set or [])

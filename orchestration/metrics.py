@@ -12,6 +12,8 @@ A metric is a table in the scenario::
     start = 2.0                   # window [start, end] in s (defaults: whole run)
 
 Criteria compare a metric with bounds: ``[[criteria]] metric = "settling_time", max = 1.0``.
+The declarations are validated by :mod:`kneecosim.orchestration.metric_schema` before the run;
+this module only evaluates them (``run``, ``sweep`` and ``report`` share it).
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from kneecosim.orchestration.metric_schema import Criterion, Metric
+
 Arrays = dict[str, np.ndarray]
 
 
@@ -29,9 +33,9 @@ class MetricError(ValueError):
     """A metric declaration that does not fit the recorded data."""
 
 
-def _window(spec: dict[str, Any], t: np.ndarray) -> np.ndarray:
-    start = spec.get("start", -math.inf)
-    end = spec.get("end", math.inf)
+def _window(spec: Metric, t: np.ndarray) -> np.ndarray:
+    start = -math.inf if spec.start is None else spec.start
+    end = math.inf if spec.end is None else spec.end
     return (t >= start - 1e-12) & (t <= end + 1e-12)
 
 
@@ -41,36 +45,34 @@ def _column(data: Arrays, name: str, metric: str) -> np.ndarray:
     return data[name]
 
 
-def _signals(
-    spec: dict[str, Any], data: Arrays
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    name = spec["name"]
-    scale = float(spec.get("scale", 1.0))
+def _signals(spec: Metric, data: Arrays) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    name = spec.name
+    scale = spec.scale
     mask = _window(spec, data["time"])
     t = data["time"][mask]
-    y = _column(data, spec["signal"], name)[mask] * scale
+    y = _column(data, spec.signal, name)[mask] * scale
     ref = None
-    if "reference" in spec:
-        ref = _column(data, spec["reference"], name)[mask] * scale
-    elif "target" in spec:
-        ref = np.full_like(y, float(spec["target"]) * scale)
+    if spec.reference is not None:
+        ref = _column(data, spec.reference, name)[mask] * scale
+    elif spec.target is not None:
+        ref = np.full_like(y, spec.target * scale)
     if t.size == 0:
         raise MetricError(f"metric '{name}': no samples in its time window")
     return t, y, ref
 
 
-def _need_ref(spec: dict[str, Any], ref: np.ndarray | None) -> np.ndarray:
+def _need_ref(spec: Metric, ref: np.ndarray | None) -> np.ndarray:
     if ref is None:
-        raise MetricError(f"metric '{spec['name']}' needs a reference or a target")
+        raise MetricError(f"metric '{spec.name}' needs a reference or a target")
     return ref
 
 
-def settling_time(spec: dict[str, Any], data: Arrays) -> float:
+def settling_time(spec: Metric, data: Arrays) -> float:
     """Time after ``start`` from which |signal - reference| stays within ``band``; inf if never."""
     t, y, ref = _signals(spec, data)
     err = np.abs(y - _need_ref(spec, ref))
-    outside = np.nonzero(err > float(spec["band"]))[0]
-    t0 = float(spec.get("start", t[0]))
+    outside = np.nonzero(err > spec.band)[0]
+    t0 = float(t[0]) if spec.start is None else spec.start
     if outside.size == 0:
         return 0.0
     last = outside[-1]
@@ -79,7 +81,7 @@ def settling_time(spec: dict[str, Any], data: Arrays) -> float:
     return float(t[last + 1] - t0)
 
 
-def overshoot(spec: dict[str, Any], data: Arrays) -> float:
+def overshoot(spec: Metric, data: Arrays) -> float:
     """Largest excursion past the final reference, in the direction of the move (>= 0)."""
     t, y, ref = _signals(spec, data)
     ref = _need_ref(spec, ref)
@@ -87,49 +89,54 @@ def overshoot(spec: dict[str, Any], data: Arrays) -> float:
     return float(max(0.0, np.max(direction * (y - ref[-1]))))
 
 
-def rms_error(spec: dict[str, Any], data: Arrays) -> float:
+def rms_error(spec: Metric, data: Arrays) -> float:
     _, y, ref = _signals(spec, data)
     return float(np.sqrt(np.mean((y - _need_ref(spec, ref)) ** 2)))
 
 
-def max_abs_error(spec: dict[str, Any], data: Arrays) -> float:
+def max_abs_error(spec: Metric, data: Arrays) -> float:
     _, y, ref = _signals(spec, data)
     return float(np.max(np.abs(y - _need_ref(spec, ref))))
 
 
-def final_error(spec: dict[str, Any], data: Arrays) -> float:
+def final_error(spec: Metric, data: Arrays) -> float:
     _, y, ref = _signals(spec, data)
     return float(abs(y[-1] - _need_ref(spec, ref)[-1]))
 
 
-def maximum(spec: dict[str, Any], data: Arrays) -> float:
+def maximum(spec: Metric, data: Arrays) -> float:
     return float(np.max(_signals(spec, data)[1]))
 
 
-def minimum(spec: dict[str, Any], data: Arrays) -> float:
+def minimum(spec: Metric, data: Arrays) -> float:
     return float(np.min(_signals(spec, data)[1]))
 
 
-def max_abs(spec: dict[str, Any], data: Arrays) -> float:
+def max_abs(spec: Metric, data: Arrays) -> float:
     return float(np.max(np.abs(_signals(spec, data)[1])))
 
 
-def mean(spec: dict[str, Any], data: Arrays) -> float:
+def mean(spec: Metric, data: Arrays) -> float:
     return float(np.mean(_signals(spec, data)[1]))
 
 
-def final_value(spec: dict[str, Any], data: Arrays) -> float:
+def final_value(spec: Metric, data: Arrays) -> float:
     return float(_signals(spec, data)[1][-1])
 
 
-def violations(spec: dict[str, Any], data: Arrays) -> float:
+def _bounds(spec: Metric) -> tuple[float, float]:
+    lo = -math.inf if spec.lower is None else spec.lower
+    return lo, math.inf if spec.upper is None else spec.upper
+
+
+def violations(spec: Metric, data: Arrays) -> float:
     """Number of samples outside [lower, upper] (scaled units)."""
     _, y, _ = _signals(spec, data)
-    lo, hi = float(spec.get("lower", -math.inf)), float(spec.get("upper", math.inf))
+    lo, hi = _bounds(spec)
     return float(np.count_nonzero((y < lo) | (y > hi) | ~np.isfinite(y)))
 
 
-def correlation(spec: dict[str, Any], data: Arrays) -> float:
+def correlation(spec: Metric, data: Arrays) -> float:
     """Pearson correlation of signal and reference over the window."""
     _, y, ref = _signals(spec, data)
     ref = _need_ref(spec, ref)
@@ -138,19 +145,19 @@ def correlation(spec: dict[str, Any], data: Arrays) -> float:
     return float(np.corrcoef(y, ref)[0, 1])
 
 
-def total_variation(spec: dict[str, Any], data: Arrays) -> float:
+def total_variation(spec: Metric, data: Arrays) -> float:
     """Sum of |signal[k+1] - signal[k]| over the window: how much an input moves."""
     return float(np.sum(np.abs(np.diff(_signals(spec, data)[1]))))
 
 
-def saturated_fraction(spec: dict[str, Any], data: Arrays) -> float:
+def saturated_fraction(spec: Metric, data: Arrays) -> float:
     """Fraction of samples at (within 1e-9 of) ``lower`` or ``upper``."""
     _, y, _ = _signals(spec, data)
-    lo, hi = float(spec.get("lower", -math.inf)), float(spec.get("upper", math.inf))
+    lo, hi = _bounds(spec)
     return float(np.mean((y <= lo + 1e-9) | (y >= hi - 1e-9)))
 
 
-KINDS: dict[str, Callable[[dict[str, Any], Arrays], float]] = {
+KINDS: dict[str, Callable[[Metric, Arrays], float]] = {
     "settling_time": settling_time,
     "overshoot": overshoot,
     "rms_error": rms_error,
@@ -168,54 +175,40 @@ KINDS: dict[str, Callable[[dict[str, Any], Arrays], float]] = {
 }
 
 
-def compute_metrics(specs: list[dict[str, Any]], data: Arrays) -> dict[str, float]:
-    """Evaluate the scenario's metrics; ``ratio`` metrics divide two earlier ones."""
+def compute_metrics(specs: list[Metric], data: Arrays) -> dict[str, float]:
+    """Evaluate validated metric declarations; a ``ratio`` divides two earlier ones."""
     values: dict[str, float] = {}
     for spec in specs:
-        name = spec.get("name")
-        kind = spec.get("kind")
-        if not name or not kind:
-            raise MetricError(f"metric {spec!r} needs a name and a kind")
-        if kind == "ratio":
-            num, den = values.get(spec["numerator"]), values.get(spec["denominator"])
-            if num is None or den is None:
-                raise MetricError(f"metric '{name}': ratio of metrics not computed before it")
-            values[name] = num / den if den else math.inf
-            continue
-        fn = KINDS.get(kind)
-        if fn is None:
-            raise MetricError(
-                f"metric '{name}': unknown kind '{kind}' (known: ratio, {', '.join(KINDS)})"
-            )
-        if "signal" not in spec:
-            raise MetricError(f"metric '{name}' needs a signal")
-        values[name] = fn(spec, data)
+        if spec.kind == "ratio":
+            num, den = values[spec.numerator], values[spec.denominator]
+            values[spec.name] = num / den if den else math.inf
+        else:
+            values[spec.name] = KINDS[spec.kind](spec, data)
     return values
 
 
-def evaluate_criteria(
-    criteria: list[dict[str, Any]], metrics: dict[str, float]
-) -> list[dict[str, Any]]:
+def passes(
+    value: float | None, low: float | None, high: float | None, strict: bool = False
+) -> bool:
+    """True when value lies within [low, high] (open bounds when strict); None or NaN fails."""
+    if value is None or math.isnan(value):
+        return False
+    if low is not None and not (value > low if strict else value >= low):
+        return False
+    return high is None or (value < high if strict else value <= high)
+
+
+def evaluate_criteria(criteria: list[Criterion], metrics: dict[str, float]) -> list[dict[str, Any]]:
     """Each criterion with its measured value and a pass flag."""
-    results = []
-    for crit in criteria:
-        name = crit["metric"]
-        value = metrics.get(name)
-        ok = value is not None and not math.isnan(value)
-        if ok:
-            if "max" in crit and not value <= float(crit["max"]):
-                ok = False
-            if "min" in crit and not value >= float(crit["min"]):
-                ok = False
-        results.append(
-            {
-                "metric": name,
-                "label": crit.get("label", name),
-                "source": crit.get("source", ""),
-                "value": value,
-                "min": crit.get("min"),
-                "max": crit.get("max"),
-                "passed": bool(ok),
-            }
-        )
-    return results
+    return [
+        {
+            "metric": crit.metric,
+            "label": crit.label or crit.metric,
+            "source": crit.source or "",
+            "value": metrics.get(crit.metric),
+            "min": crit.min,
+            "max": crit.max,
+            "passed": passes(metrics.get(crit.metric), crit.min, crit.max),
+        }
+        for crit in criteria
+    ]

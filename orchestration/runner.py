@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import os
 import sys
 import time
@@ -11,14 +10,14 @@ from pathlib import Path
 from typing import Any
 
 from kneecosim.orchestration.master import FmuResolver, RunResult, System
-from kneecosim.orchestration.metrics import (
-    KINDS,
-    MetricError,
-    compute_metrics,
-    evaluate_criteria,
-)
+from kneecosim.orchestration.metrics import MetricError, compute_metrics, evaluate_criteria
 from kneecosim.orchestration.recorder import Recorder, write_summary
-from kneecosim.orchestration.scenario import Scenario, ScenarioError, apply_overrides
+from kneecosim.orchestration.scenario import (
+    Scenario,
+    ScenarioError,
+    apply_overrides,
+    check_recorded,
+)
 
 
 def _progress_bar(scenario: Scenario, enabled: bool) -> tuple[Callable[[float], None] | None, Any]:
@@ -46,27 +45,6 @@ def _progress_bar(scenario: Scenario, enabled: bool) -> tuple[Callable[[float], 
 def warn(message: str) -> None:
     """A warning for the user: one line on stderr."""
     print(f"kneecosim: warning: {' '.join(message.split())}", file=sys.stderr, flush=True)
-
-
-def check_metric_declarations(scenario: Scenario, columns: list[str]) -> None:
-    """Metric declarations that cannot fit the recorded columns fail before the run, not after."""
-    known = set(columns) | {"time"}
-    for i, spec in enumerate(scenario.metrics):
-        if not isinstance(spec, dict) or not spec.get("name") or not spec.get("kind"):
-            raise ScenarioError(f"{scenario.where}: metrics[{i}] needs a name and a kind")
-        kind, name = spec["kind"], spec["name"]
-        if kind != "ratio" and kind not in KINDS:
-            raise ScenarioError(
-                f"{scenario.where}: metric '{name}': unknown kind '{kind}' "
-                f"(known: ratio, {', '.join(KINDS)})"
-            )
-        for key in ("signal", "reference"):
-            column = spec.get(key)
-            if column is not None and column not in known:
-                raise ScenarioError(
-                    f"{scenario.where}: metric '{name}': {key} '{column}' is not recorded "
-                    f"(recorded: {', '.join(columns)})"
-                )
 
 
 def _summary(scenario: Scenario, system: System, result: RunResult, rows: int) -> dict[str, Any]:
@@ -145,7 +123,7 @@ def run_single(
                 f"{'are' if len(missing) > 1 else 'is'} not connected and "
                 f"{'have' if len(missing) > 1 else 'has'} no start value (the FMU gets NaN)"
             )
-        check_metric_declarations(scenario, system.recorded_names)
+        check_recorded(scenario, system.recorded_names)
         recorder = Recorder(out_dir / "results.csv" if out_dir else None, system.recorded_names)
     except BaseException:
         system.free()
@@ -168,9 +146,8 @@ def run_single(
             summary["metrics"] = metrics
             summary["criteria"] = evaluate_criteria(scenario.criteria, metrics)
             summary["all_criteria_passed"] = all(c["passed"] for c in summary["criteria"])
-        except (MetricError, KeyError, TypeError, ValueError) as exc:
-            text = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
-            metric_error = ScenarioError(f"{scenario.where}: metrics/criteria: {text}")
+        except MetricError as exc:  # e.g. no samples in a metric's window
+            metric_error = ScenarioError(f"{scenario.where}: metrics/criteria: {exc}")
             summary["metrics_error"] = str(metric_error)
     if out_dir is not None:
         write_summary(out_dir / "summary.json", summary)
@@ -192,24 +169,24 @@ def run_scenario(
     overrides = overrides or {}
     wall0 = time.perf_counter()
     if not scenario.cases:
-        sc = copy.deepcopy(scenario)
-        apply_overrides(sc, overrides)
+        sc = apply_overrides(scenario, overrides)
         summary, data = run_single(sc, out_dir, resolve_fmu, progress, abandon_hung_steps)
         runs = [(sc.name, data)] if summary["status"] == "ok" or len(data["time"]) > 1 else []
     else:
         runs, cases = [], []
         for case in scenario.cases:
-            sc = copy.deepcopy(scenario)
-            apply_overrides(sc, case.set, where=f"case '{case.name}'")
-            apply_overrides(sc, overrides)
-            sc.name = f"{scenario.name}/{case.name}"
+            sc = apply_overrides(scenario, case.set, where=f"case '{case.name}'")
+            sc = apply_overrides(sc, overrides).renamed(f"{scenario.name}/{case.name}")
             case_summary, data = run_single(
                 sc, out_dir / case.name, resolve_fmu, progress, abandon_hung_steps
             )
             case_summary["case"] = case.name
-            case_summary["label"] = case.label
+            case_summary["label"] = case.display
+            if case.law is not None:
+                case_summary["law"] = case.law
+                case_summary["note"] = case.note
             cases.append(case_summary)
-            runs.append((case.label, data))
+            runs.append((case.display, data))
             if case_summary["status"] == "interrupted":
                 break  # Ctrl-C ends the whole command, not one case
         failed = [c for c in cases if c["status"] != "ok"]
@@ -225,11 +202,11 @@ def run_scenario(
             "wall_time": time.perf_counter() - wall0,
         }
         write_summary(out_dir / "summary.json", summary)
-    if figure and scenario.plot.get("panels") and runs:
+    if figure and scenario.plot.panels and runs:
         try:
             from kneecosim.orchestration.plotting import plot_runs  # matplotlib: only when drawing
 
-            summary["figure"] = str(plot_runs(scenario.plot, runs, out_dir / "figure.png"))
+            summary["figure"] = str(plot_runs(scenario.plot.layout(), runs, out_dir / "figure.png"))
         except Exception as exc:  # noqa: BLE001 - a bad figure must not lose the results
             problem = f"{type(exc).__name__}: {exc}"
             if summary["status"] == "ok":

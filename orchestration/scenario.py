@@ -1,400 +1,397 @@
-"""Scenario files (TOML, readable by a person) -> a validated :class:`Scenario`.
+"""Scenario files (TOML, readable by a person) -> a validated, frozen :class:`Scenario`.
 
 A scenario names FMU instances, their parameters, the connections between them, scheduled
-events, what to record, metrics to compute and a figure layout. Format (see ``scenarios/``)::
+events, what to record, metrics and criteria, a figure layout, cases and how the report shows
+it. The full format reference, generated from this schema, is docs/scenario_format.md::
 
     [simulation]
     stop_time = 10.0        # s
     step = 0.001            # base communication step, s
-    algorithm = "gauss-seidel"   # or "jacobi"
 
     [components.knee]
     fmu = "KneeJoint"       # a kneecosim FMU by name, or a path to any .fmu (relative to this file)
-    step = 0.001            # its communication step: an integer multiple of the base step
     parameters = { J = 0.1682 }
 
     connections = ["muscle.torque -> knee.tau_muscle"]
 
-    [[events]]
-    time = 5.0
-    set = { "knee.tau_disturbance" = -5.0 }
+Every check that needs only the file runs when it is loaded; the ones that need the FMUs'
+variables (:func:`check_recorded` and the master's) run after loading, before the first step.
+A change (``--set``, a case, ``--stop-time``) gives a new object, validated again.
 """
 
 from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import tomllib
+from pydantic import Field, PrivateAttr, field_validator, model_validator
+
+from kneecosim.orchestration.metric_schema import Criterion, Metric, check_metric_names
+from kneecosim.orchestration.report_schema import ReportSpec
+from kneecosim.orchestration.scenario_tables import (
+    ALGORITHMS,
+    Case,
+    Component,
+    Connection,
+    Event,
+    Plot,
+    Simulation,
+)
+from kneecosim.orchestration.schema_base import (
+    MAX_STEPS,
+    FileModel,
+    InstanceName,
+    ScenarioError,
+    VariableRef,
+    fail,
+    read_toml,
+    steps_in,
+    toml_error_line,
+    validate,
+)
+
+__all__ = [
+    "ALGORITHMS",
+    "Case",
+    "Component",
+    "Connection",
+    "Event",
+    "Scenario",
+    "ScenarioError",
+    "apply_overrides",
+    "check_recorded",
+    "load_scenario",
+    "parse_override",
+    "scenario_from_dict",
+    "toml_error_line",
+    "with_stop_time",
+]
+
+_ISSUE = re.compile(r"\bissues?\s*#?\d|MODELS\.md", re.IGNORECASE)
 
 
-class ScenarioError(ValueError):
-    """A scenario problem, already phrased as one line for the user."""
+class Scenario(FileModel):
+    """A whole scenario file, validated (see docs/scenario_format.md)."""
 
+    simulation: Simulation = Field(default_factory=Simulation, description="the time grid")
+    components: dict[InstanceName, Component] = Field(
+        min_length=1, description="``[components.NAME]``: the FMU instances"
+    )
+    connections: list[Connection] = Field(default_factory=list, description="output -> input")
+    events: list[Event] = Field(default_factory=list, description="scheduled changes")
+    record: list[VariableRef] | None = Field(
+        None, description="recorded columns (default: every Real output)"
+    )
+    metrics: list[Metric] = Field(default_factory=list, description="numbers after the run")
+    criteria: list[Criterion] = Field(default_factory=list, description="PASS/FAIL bounds")
+    plot: Plot = Field(default_factory=Plot, description="the run's figure")
+    cases: list[Case] = Field(default_factory=list, description="one run per case")
+    report: ReportSpec | None = Field(None, description="how `kneecosim report` shows it")
 
-@dataclass
-class Component:
-    name: str
-    fmu: str  # kneecosim FMU name or path
-    step: float | None  # None: the base step
-    parameters: dict[str, Any] = field(default_factory=dict)
-    #: where a parameter value came from when not the scenario file ("--set", "case 'x'")
-    sources: dict[str, str] = field(default_factory=dict)
+    _path: Path | None = PrivateAttr(None)
+    _run_name: str | None = PrivateAttr(None)
 
+    # -- validation -------------------------------------------------------------------------
+    @model_validator(mode="before")
+    @classmethod
+    def _component_names(cls, data: Any) -> Any:
+        comps = data.get("components") if isinstance(data, dict) else None
+        if not isinstance(comps, dict):
+            return data
+        named = {}
+        for key, spec in comps.items():
+            if isinstance(spec, dict):
+                for internal in ("name", "sources"):
+                    if internal in spec:
+                        raise fail(f"components.{key}.{internal}: unknown key")
+                spec = {**spec, "name": key}
+            named[key] = spec
+        return {**data, "components": named}
 
-@dataclass(frozen=True)
-class Connection:
-    source: str  # "instance.variable"
-    target: str
+    @field_validator("events")
+    @classmethod
+    def _by_time(cls, events: list[Event]) -> list[Event]:
+        return sorted(events, key=lambda e: e.time)
 
+    @model_validator(mode="after")
+    def _consistent(self) -> Scenario:
+        _check_times(self)
+        _check_names(self)
+        _check_signals(self)
+        check_metric_names(self.metrics, self.criteria)
+        for i, c in enumerate(self.criteria):
+            if c.source and _ISSUE.search(c.source):
+                raise fail(
+                    f"criteria[{i}].source: cite a paper section or docs/physics.md §N, "
+                    f"not {c.source!r}"
+                )
+        if self.report is not None:
+            self.report.check(self)
+        return self
+
+    def model_post_init(self, context: Any) -> None:
+        if isinstance(context, dict) and context.get("path") is not None:
+            self._path = Path(context["path"])
+
+    # -- what the master and runner read ------------------------------------------------------
     @property
-    def source_instance(self) -> str:
-        return self.source.split(".", 1)[0]
-
-    @property
-    def target_instance(self) -> str:
-        return self.target.split(".", 1)[0]
-
-
-@dataclass(frozen=True)
-class Event:
-    time: float
-    values: dict[str, Any]
-
-
-@dataclass
-class Case:
-    """One run of a multi-case scenario: a name and its overrides."""
-
-    name: str
-    label: str
-    set: dict[str, Any]
-
-
-@dataclass
-class Scenario:
-    path: Path | None
-    name: str
-    description: str
-    start_time: float
-    stop_time: float
-    step: float
-    algorithm: str
-    output_interval: float
-    components: dict[str, Component]
-    connections: list[Connection]
-    events: list[Event]
-    record: list[str] | None
-    metrics: list[dict[str, Any]]
-    criteria: list[dict[str, Any]]
-    plot: dict[str, Any]
-    cases: list[Case]
-    order: list[str] | None
-    step_timeout: float | None = None
-    raw: dict[str, Any] = field(default_factory=dict)
+    def path(self) -> Path | None:
+        return self._path
 
     @property
     def where(self) -> str:
-        return str(self.path) if self.path else "<scenario>"
+        return str(self._path) if self._path else "<scenario>"
+
+    @property
+    def name(self) -> str:
+        if self._run_name:
+            return self._run_name
+        if self.simulation.name:
+            return self.simulation.name
+        return self._path.stem if self._path else "scenario"
+
+    @property
+    def description(self) -> str:
+        return self.simulation.description
+
+    @property
+    def start_time(self) -> float:
+        return self.simulation.start_time
+
+    @property
+    def stop_time(self) -> float:
+        return self.simulation.stop_time
+
+    @property
+    def step(self) -> float:
+        return self.simulation.step
+
+    @property
+    def algorithm(self) -> str:
+        return self.simulation.algorithm
+
+    @property
+    def output_interval(self) -> float:
+        interval = self.simulation.output_interval
+        return self.simulation.step if interval is None else interval
+
+    @property
+    def step_timeout(self) -> float | None:
+        return self.simulation.step_timeout
+
+    @property
+    def order(self) -> list[str] | None:
+        return self.simulation.order
 
     def resolve_fmu(self, reference: str) -> Path | None:
         """A path-like FMU reference, resolved against the scenario's folder; None for a name."""
         if reference.endswith(".fmu") or "/" in reference or "\\" in reference:
             p = Path(reference)
-            if not p.is_absolute() and self.path is not None:
-                p = self.path.parent / p
+            if not p.is_absolute() and self._path is not None:
+                p = self._path.parent / p
             return p
         return None
 
+    # -- new objects ------------------------------------------------------------------------
+    def replaced(self, **changes: Any) -> Scenario:
+        """A new scenario with some top-level fields (or ``simulation=...``) changed, validated."""
+        data = {name: getattr(self, name) for name in type(self).model_fields}
+        data.update(changes)
+        data["components"] = {
+            k: c.model_dump(exclude={"name", "sources"}) | {"_sources": c.sources}
+            for k, c in data["components"].items()
+        }
+        sources = {k: spec.pop("_sources") for k, spec in data["components"].items()}
+        new = validate(type(self), data, self.where, path=self._path)
+        for key, comp in new.components.items():
+            comp.sources.update(sources[key])
+        new._run_name = self._run_name
+        return new
 
-ALGORITHMS = ("gauss-seidel", "jacobi")
-SIMULATION_KEYS = {
-    "name",
-    "description",
-    "start_time",
-    "stop_time",
-    "step",
-    "algorithm",
-    "output_interval",
-    "step_timeout",
-    "order",
-}
-
-
-def _split_name(text: str, where: str, what: str) -> tuple[str, str]:
-    if not isinstance(text, str) or "." not in text:
-        raise ScenarioError(f"{where}: {what} '{text}' must be written 'instance.variable'")
-    instance, variable = text.split(".", 1)
-    if not instance or not variable:
-        raise ScenarioError(f"{where}: {what} '{text}' must be written 'instance.variable'")
-    return instance, variable
-
-
-def _number(value: Any, where: str, what: str, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"{where}: {what} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ScenarioError(f"{where}: {what} must be finite, got {value}")
-    if positive and value <= 0:
-        raise ScenarioError(f"{where}: {what} must be positive, got {value}")
-    return value
+    def renamed(self, run_name: str) -> Scenario:
+        """The same scenario shown as ``run_name`` (e.g. ``scenario/case``) in summaries."""
+        new = self.model_copy()
+        new._run_name = run_name
+        return new
 
 
-def _parse_connection(item: Any, where: str) -> Connection:
-    if isinstance(item, str) and "->" in item:
-        src, dst = (s.strip() for s in item.split("->", 1))
-    elif isinstance(item, (list, tuple)) and len(item) == 2:
-        src, dst = item
-    elif isinstance(item, dict) and {"from", "to"} <= set(item):
-        src, dst = item["from"], item["to"]
-    else:
-        raise ScenarioError(f'{where}: connection {item!r} must be "source.output -> target.input"')
-    _split_name(src, where, "connection source")
-    _split_name(dst, where, "connection target")
-    return Connection(src, dst)
+def _check_times(sc: Scenario) -> None:
+    sim = sc.simulation
+    start, stop, step = sim.start_time, sim.stop_time, sim.step
+    if stop <= start:
+        raise fail(f"simulation.stop_time ({stop}) must be after start_time ({start})")
+    duration = stop - start
+    if steps_in(duration, step) is None:
+        raise fail(
+            f"simulation: stop_time - start_time = {duration:.12g} s must be a whole number "
+            f"(1 to {MAX_STEPS:.0e}) of the step {step} s"
+        )
+    interval = sc.output_interval
+    if steps_in(interval, step) is None or steps_in(duration, interval) is None:
+        raise fail(
+            f"simulation.output_interval {interval} s must be a whole multiple of the step "
+            f"{step} s that divides the run ({duration:.12g} s), so that the state at the "
+            "stop time is recorded"
+        )
+    for name, comp in sc.components.items():
+        if comp.step is None:
+            continue
+        if steps_in(comp.step, step) is None:
+            raise fail(
+                f"components.{name}.step {comp.step} s is not a whole multiple of the base "
+                f"step {step} s"
+            )
+        if steps_in(duration, comp.step) is None:
+            raise fail(
+                f"components.{name}.step {comp.step} s does not divide the run "
+                f"({duration:.12g} s): its last step would overshoot the stop time"
+            )
+    for ev in sc.events:
+        if not start <= ev.time <= stop:
+            raise fail(f"events: the event at t={ev.time} s is outside the run [{start}, {stop}] s")
+
+
+def _instance(sc: Scenario, ref: str, what: str) -> None:
+    instance = ref.split(".", 1)[0]
+    if instance not in sc.components:
+        raise fail(
+            f"{what} '{ref}': no component '{instance}' (components: {', '.join(sc.components)})"
+        )
+
+
+def _check_names(sc: Scenario) -> None:
+    order = sc.simulation.order
+    if order is not None:
+        twice = sorted({n for n in order if order.count(n) > 1})
+        if twice or set(order) != set(sc.components):
+            detail = f"lists {', '.join(twice)} twice" if twice else "differs from the components"
+            raise fail(
+                f"simulation.order {detail}: it must list every component once "
+                f"({', '.join(sc.components)})"
+            )
+    for i, con in enumerate(sc.connections):
+        _instance(sc, con.source, f"connections[{i}] source")
+        _instance(sc, con.target, f"connections[{i}] target")
+    for ev in sc.events:
+        for key in ev.values:
+            _instance(sc, key, f"events: the event at t={ev.time} s sets")
+    names = [c.name for c in sc.cases]
+    for i, case in enumerate(sc.cases):
+        if names.index(case.name) != i:
+            raise fail(f"cases[{i}].name: case '{case.name}' is declared twice")
+        for key in case.set:
+            _instance(sc, key, f"cases[{i}].set")
+    if sc.record is not None:
+        for i, ref in enumerate(sc.record):
+            _instance(sc, ref, f"record[{i}]")
+            if sc.record.index(ref) != i:
+                raise fail(f"record[{i}]: '{ref}' is recorded twice")
+
+
+def _check_signals(sc: Scenario) -> None:
+    for i, m in enumerate(sc.metrics):
+        for col in m.columns:
+            _instance(sc, col, f"metrics[{i}] ({m.name}) signal")
+    for i, panel in enumerate(sc.plot.panels):
+        for sig in panel.signals:
+            _instance(sc, sig, f"plot.panels[{i}].signals")
+    if sc.record is not None:
+        check_recorded(sc, sc.record, raise_as=fail)
+
+
+def check_recorded(sc: Scenario, columns: list[str], raise_as: Any = None) -> None:
+    """Every metric and plot signal is among the recorded ``columns`` (before the first step)."""
+    known = set(columns) | {"time"}
+    shown = ", ".join(columns)
+    problems = [
+        f"metrics[{i}].{key}: '{getattr(m, key)}' of metric '{m.name}' is not recorded"
+        for i, m in enumerate(sc.metrics)
+        for key in ("signal", "reference")
+        if getattr(m, key) is not None and getattr(m, key) not in known
+    ] + [
+        f"plot.panels[{i}].signals: '{sig}' is not recorded"
+        for i, p in enumerate(sc.plot.panels)
+        for sig in p.signals
+        if sig not in known
+    ]
+    if problems:
+        text = f"{problems[0]} (recorded: {shown})"
+        if raise_as is not None:
+            raise raise_as(text)
+        raise ScenarioError(f"{sc.where}: {text}")
+
+
+# -- loading ------------------------------------------------------------------------------------
+def scenario_from_dict(data: Any, path: Path | None = None) -> Scenario:
+    """A validated :class:`Scenario` from a TOML-shaped dict; one-line ScenarioError otherwise."""
+    where = str(path) if path else "<scenario>"
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{where}: a scenario is a table of tables")
+    return validate(Scenario, data, where, path=path)
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate the structure of a scenario file (FMU-level checks come later)."""
+    """Read and validate a scenario file (the FMU-level checks come after loading the FMUs)."""
     path = Path(path)
-    if not path.exists():
-        raise ScenarioError(f"{path}: no such scenario file")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{path}: not a UTF-8 text file ({exc.reason})") from None
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read the scenario: {exc.strerror or exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(toml_error_line(path, exc)) from None
-    return scenario_from_dict(data, path)
+    return scenario_from_dict(read_toml(path, "scenario"), path)
 
 
-_TOML_POSITION = re.compile(r"\s*\(at line (\d+), column (\d+)\)$")
-
-
-def toml_error_line(path: Path, exc: tomllib.TOMLDecodeError) -> str:
-    """``file:line:column: TOML syntax error: ...`` from tomllib's message."""
-    message = str(exc)
-    found = _TOML_POSITION.search(message)
-    if found is None:  # e.g. "at end of document"
-        return f"{path}: TOML syntax error: {message}"
-    line, column = found.groups()
-    return f"{path}:{line}:{column}: TOML syntax error: {message[: found.start()]}"
-
-
-def _table(value: Any, where: str, what: str) -> dict[str, Any]:
-    if not isinstance(value, dict):
-        raise ScenarioError(f"{where}: {what} must be a table, got {value!r:.60}")
-    return value
-
-
-def _list(value: Any, where: str, what: str, of_tables: bool = False) -> list[Any]:
-    if not isinstance(value, list):
-        raise ScenarioError(f"{where}: {what} must be a list, got {value!r:.60}")
-    if of_tables:
-        for i, item in enumerate(value):
-            _table(item, where, f"{what}[{i}]")
-    return value
-
-
-def _multiple(value: float, base: float) -> bool:
-    """True when value is an integer multiple (>= 1) of base, up to rounding."""
-    ratio = value / base
-    return round(ratio) >= 1 and abs(ratio - round(ratio)) <= 1e-9 * max(1.0, ratio)
-
-
-def check_times(scenario: Scenario) -> None:
-    """Start, stop, step and output interval fit together (also after --stop-time)."""
-    where, start, stop = scenario.where, scenario.start_time, scenario.stop_time
-    step = scenario.step
-    if not math.isfinite(stop) or stop <= start:
-        raise ScenarioError(
-            f"{where}: simulation.stop_time ({stop}) must be after start_time ({start})"
-        )
-    if not _multiple(stop - start, step):
-        raise ScenarioError(
-            f"{where}: simulation.stop_time - start_time = {stop - start:.12g} s is not an "
-            f"integer multiple of the step {step} s"
-        )
-    if not _multiple(scenario.output_interval, step):
-        raise ScenarioError(
-            f"{where}: simulation.output_interval {scenario.output_interval} s is not an "
-            f"integer multiple of the step {step} s"
-        )
-
-
-def scenario_from_dict(data: dict[str, Any], path: Path | None = None) -> Scenario:
-    where = str(path) if path else "<scenario>"
-    known = {
-        "simulation",
-        "components",
-        "connections",
-        "events",
-        "record",
-        "metrics",
-        "criteria",
-        "plot",
-        "cases",
-    }
-    unknown = set(data) - known
-    if unknown:
-        raise ScenarioError(
-            f"{where}: unknown section(s) {', '.join(sorted(unknown))} "
-            f"(expected {', '.join(sorted(known))})"
-        )
-    sim = _table(data.get("simulation", {}), where, "[simulation]")
-    unknown_keys = set(sim) - SIMULATION_KEYS
-    if unknown_keys:
-        raise ScenarioError(
-            f"{where}: [simulation]: unknown key(s) {', '.join(sorted(unknown_keys))} "
-            f"(expected {', '.join(sorted(SIMULATION_KEYS))})"
-        )
-    start = _number(sim.get("start_time", 0.0), where, "simulation.start_time")
-    stop = _number(sim.get("stop_time", 10.0), where, "simulation.stop_time")
-    if stop <= start:
-        raise ScenarioError(
-            f"{where}: simulation.stop_time ({stop}) must be after start_time ({start})"
-        )
-    step = _number(sim.get("step", 1e-3), where, "simulation.step", positive=True)
-    algorithm = str(sim.get("algorithm", "gauss-seidel")).lower()
-    if algorithm not in ALGORITHMS:
-        raise ScenarioError(
-            f"{where}: simulation.algorithm '{algorithm}' is not one of {', '.join(ALGORITHMS)}"
-        )
-    output_interval = _number(
-        sim.get("output_interval", step), where, "simulation.output_interval", positive=True
-    )
-    step_timeout = sim.get("step_timeout")
-    if step_timeout is not None:
-        step_timeout = _number(step_timeout, where, "simulation.step_timeout", positive=True)
-
-    comps_raw = data.get("components")
-    if not isinstance(comps_raw, dict) or not comps_raw:
-        raise ScenarioError(f"{where}: the scenario needs at least one [components.NAME] table")
-    components: dict[str, Component] = {}
-    for name, spec in comps_raw.items():
-        if not name or "." in name or name != name.strip():
-            raise ScenarioError(
-                f"{where}: component name {name!r} must be non-empty, without '.' or spaces "
-                "at its ends (connections write instance.variable)"
-            )
-        if not isinstance(spec, dict) or "fmu" not in spec:
-            raise ScenarioError(f"{where}: component '{name}' needs an fmu = \"...\" entry")
-        extra = set(spec) - {"fmu", "step", "parameters"}
-        if extra:
-            raise ScenarioError(
-                f"{where}: component '{name}': unknown key(s) {', '.join(sorted(extra))} "
-                "(expected fmu, step, parameters)"
-            )
-        comp_step = spec.get("step")
-        if comp_step is not None:
-            comp_step = _number(comp_step, where, f"components.{name}.step", positive=True)
-            if not _multiple(comp_step, step):
-                raise ScenarioError(
-                    f"{where}: component '{name}': step {comp_step} s is not an integer "
-                    f"multiple of the base step {step} s"
-                )
-        params = spec.get("parameters", {})
-        if not isinstance(params, dict):
-            raise ScenarioError(f"{where}: components.{name}.parameters must be a table")
-        components[name] = Component(name, str(spec["fmu"]), comp_step, dict(params))
-
-    connections_raw = _list(data.get("connections", []), where, "connections")
-    connections = [_parse_connection(c, where) for c in connections_raw]
-    events = []
-    for i, ev in enumerate(_list(data.get("events", []), where, "events")):
-        if not isinstance(ev, dict) or "time" not in ev or not isinstance(ev.get("set"), dict):
-            raise ScenarioError(f"{where}: events[{i}] needs time = ... and set = {{...}}")
-        t = _number(ev["time"], where, f"events[{i}].time")
-        if t < start:
-            raise ScenarioError(
-                f"{where}: events[{i}] at t={t} s is before the start time {start} s"
-            )
-        for key in ev["set"]:
-            _split_name(key, where, f"events[{i}] variable")
-        events.append(Event(t, dict(ev["set"])))
-    events.sort(key=lambda e: e.time)
-
-    record = data.get("record")
-    if record is not None:
-        if not isinstance(record, list):
-            raise ScenarioError(f"{where}: record must be a list of 'instance.variable' names")
-        for r in record:
-            _split_name(r, where, "recorded variable")
-
-    cases = []
-    for i, c in enumerate(_list(data.get("cases", []), where, "cases")):
-        if not isinstance(c, dict) or "name" not in c:
-            raise ScenarioError(f"{where}: cases[{i}] needs a name")
-        overrides = _table(c.get("set", {}), where, f"cases[{i}].set")
-        for key in overrides:
-            _split_name(key, where, f"cases[{i}] variable")
-        cases.append(Case(str(c["name"]), str(c.get("label", c["name"])), dict(overrides)))
-
-    order = sim.get("order")
-    if order is not None:
-        _list(order, where, "simulation.order")
-        missing = [n for n in order if n not in components]
-        if missing or len(set(order)) != len(components):
-            raise ScenarioError(
-                f"{where}: simulation.order must list every component once "
-                f"(components: {', '.join(components)})"
-            )
-
-    scenario = Scenario(
-        path=path,
-        name=str(sim.get("name", path.stem if path else "scenario")),
-        description=str(sim.get("description", "")),
-        start_time=start,
-        stop_time=stop,
-        step=step,
-        algorithm=algorithm,
-        output_interval=output_interval,
-        components=components,
-        connections=connections,
-        events=events,
-        record=record,
-        metrics=list(_list(data.get("metrics", []), where, "metrics", of_tables=True)),
-        criteria=list(_list(data.get("criteria", []), where, "criteria", of_tables=True)),
-        plot=dict(_table(data.get("plot", {}), where, "[plot]")),
-        cases=cases,
-        order=list(order) if order else None,
-        step_timeout=step_timeout,
-        raw=data,
-    )
-    check_times(scenario)
-    return scenario
-
-
+# -- changes ------------------------------------------------------------------------------------
 def parse_override(text: str) -> tuple[str, str, Any]:
     """``instance.variable=value`` -> (instance, variable, value); value parsed as TOML."""
     if "=" not in text:
         raise ScenarioError(f"--set '{text}': expected instance.variable=value")
     key, value_text = text.split("=", 1)
-    instance, variable = _split_name(key.strip(), "--set", "name")
+    instance, dot, variable = key.strip().partition(".")
+    if not dot or not instance or not variable:
+        raise ScenarioError(f"--set '{text}': the name must be written 'instance.variable'")
     value_text = value_text.strip()
     try:
         value = tomllib.loads(f"v = {value_text}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, RecursionError):
         value = value_text  # a bare word: a string value
+    if not isinstance(value, bool | int | float | str):
+        raise ScenarioError(f"--set '{text}': a value is a number, true/false or a string")
     return instance, variable, value
 
 
-def apply_overrides(scenario: Scenario, overrides: dict[str, Any], where: str = "--set") -> None:
-    """Put ``instance.variable = value`` overrides into the component parameters."""
+def apply_overrides(
+    scenario: Scenario, overrides: dict[str, Any], where: str = "--set"
+) -> Scenario:
+    """A new scenario with ``instance.variable = value`` start values put into its components."""
+    components = dict(scenario.components)
     for key, value in overrides.items():
-        instance, variable = _split_name(key, where, "name")
-        if instance not in scenario.components:
+        instance, dot, variable = key.partition(".")
+        if not dot or not variable:
+            raise ScenarioError(f"{where} {key}: the name must be written 'instance.variable'")
+        if instance not in components:
             raise ScenarioError(
                 f"{where} {key}: no component '{instance}' in {scenario.where} "
                 f"(components: {', '.join(scenario.components)})"
             )
-        scenario.components[instance].parameters[variable] = value
-        scenario.components[instance].sources[variable] = f"{where} {key}"
+        comp = components[instance]
+        components[instance] = comp.model_copy(
+            update={
+                "parameters": {**comp.parameters, variable: value},
+                "sources": {**comp.sources, variable: f"{where} {key}"},
+            }
+        )
+    new = scenario.model_copy(update={"components": components})
+    new._run_name = scenario._run_name
+    return new
+
+
+def with_stop_time(scenario: Scenario, stop_time: float, where: str = "--stop-time") -> Scenario:
+    """A new scenario ending at ``stop_time``, every time check made again."""
+    if not math.isfinite(stop_time) or stop_time <= scenario.start_time:
+        raise ScenarioError(
+            f"{where} {stop_time}: must be a finite time after the start time {scenario.start_time}"
+        )
+    simulation = scenario.simulation.model_copy(update={"stop_time": float(stop_time)})
+    try:
+        return scenario.replaced(simulation=simulation)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{where} {stop_time}: {exc}") from None

@@ -113,30 +113,17 @@ def _resource_names(scenario: Scenario, paths: dict[str, Path]) -> dict[str, str
 
 def _extras(scenario: Scenario) -> dict[str, Any]:
     """Everything of the scenario that SSP has no element for (JSON, exact floats)."""
-    sim = dict(scenario.raw.get("simulation", {}))
-    sim.update(
-        name=scenario.name,
-        description=scenario.description,
-        algorithm=scenario.algorithm,
-        output_interval=scenario.output_interval,
+    data = scenario.model_dump(
+        mode="json", by_alias=True, exclude_none=True, exclude={"components", "connections"}
     )
+    sim = data.setdefault("simulation", {})
+    sim["name"] = scenario.name
+    sim["algorithm"] = scenario.algorithm
     for key in ("start_time", "stop_time", "step"):  # the SSD holds these
         sim.pop(key, None)
-    if scenario.step_timeout is not None:
-        sim["step_timeout"] = scenario.step_timeout
-    if scenario.order:
-        sim["order"] = list(scenario.order)
-    extras: dict[str, Any] = {
-        "simulation": sim,
-        "events": [{"time": ev.time, "set": dict(ev.values)} for ev in scenario.events],
-        "metrics": scenario.metrics,
-        "criteria": scenario.criteria,
-        "plot": scenario.plot,
-        "cases": [{"name": c.name, "label": c.label, "set": dict(c.set)} for c in scenario.cases],
+    return {key: value for key, value in data.items() if value not in ({}, [])} | {
+        "simulation": sim
     }
-    if scenario.record is not None:
-        extras["record"] = list(scenario.record)
-    return extras
 
 
 def build_ssd(scenario: Scenario, fmu_paths: dict[str, Path], resources: dict[str, str]) -> bytes:
@@ -281,9 +268,14 @@ def _ssv_parameters(pset: ET.Element, where: str) -> dict[str, Any]:
         if text is None:
             raise ScenarioError(f"{where}: parameter '{name}' has no value attribute")
         if tag == "Real":
-            values[name] = float(text)
+            values[name] = _xml_number(text, f"{where}: parameter '{name}'")
         elif tag in ("Integer", "Enumeration"):
-            values[name] = int(text)
+            try:
+                values[name] = int(text)
+            except ValueError:
+                raise ScenarioError(
+                    f"{where}: parameter '{name}': {text!r} is not an integer"
+                ) from None
         elif tag == "Boolean":
             if text.strip().lower() not in ("true", "false", "1", "0"):
                 raise ScenarioError(f"{where}: parameter '{name}': bad Boolean '{text}'")
@@ -305,7 +297,10 @@ def _component_parameters(element: ET.Element, base: Path, where: str) -> dict[s
             path = (base / source).resolve()
             if not path.is_file() or base.resolve() not in path.parents:
                 raise ScenarioError(f"{where}: parameter source '{source}' not in the package")
-            pset = ET.parse(path).getroot()
+            try:
+                pset = ET.parse(path).getroot()
+            except ET.ParseError as exc:
+                raise ScenarioError(f"{where}: {source} is not valid XML: {exc}") from None
         else:
             pset = binding.find("ssd:ParameterValues/ssv:ParameterSet", NS)
             if pset is None:
@@ -314,13 +309,20 @@ def _component_parameters(element: ET.Element, base: Path, where: str) -> dict[s
     return params
 
 
+def _xml_number(text: str, where: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise ScenarioError(f"{where}: {text!r} is not a number") from None
+
+
 def _osp_step(element: ET.Element, path: str) -> float | None:
     for annotation in element.iterfind("ssd:Annotations/ssc:Annotation", NS):
         if annotation.get("type") == OSP_ANNOTATION:
             found = annotation.find(path, NS)
             if found is not None:
                 key = "baseStepSize" if found.tag.endswith("FixedStepAlgorithm") else "value"
-                return float(found.get(key, "nan"))
+                return _xml_number(found.get(key, ""), f"OSP {key}")
     return None
 
 
@@ -341,16 +343,28 @@ def scenario_data_from_ssd(ssd_path: Path, where: str) -> dict[str, Any]:
         if annotation.get("type") == KNEECOSIM_ANNOTATION:
             payload = annotation.find("kc:Scenario", NS)
             if payload is not None and payload.text:
-                extras = json.loads(payload.text)
-    sim: dict[str, Any] = dict(extras.get("simulation", {}))
+                try:
+                    extras = json.loads(payload.text)
+                except (json.JSONDecodeError, RecursionError) as exc:
+                    raise ScenarioError(
+                        f"{where}: the {KNEECOSIM_ANNOTATION} annotation is not valid JSON: {exc}"
+                    ) from None
+                if not isinstance(extras, dict):
+                    raise ScenarioError(
+                        f"{where}: the {KNEECOSIM_ANNOTATION} annotation must be a JSON object"
+                    )
+    sim_extras = extras.get("simulation", {})
+    if not isinstance(sim_extras, dict):
+        raise ScenarioError(f"{where}: annotation simulation must be an object")
+    sim: dict[str, Any] = dict(sim_extras)
     sim.setdefault("name", root.get("name") or system.get("name") or ssd_path.parent.name)
     sim.setdefault("algorithm", "jacobi")
     experiment = root.find("ssd:DefaultExperiment", NS)
     if experiment is not None:
-        if experiment.get("startTime") is not None:
-            sim["start_time"] = float(experiment.get("startTime"))
-        if experiment.get("stopTime") is not None:
-            sim["stop_time"] = float(experiment.get("stopTime"))
+        for attribute, key in (("startTime", "start_time"), ("stopTime", "stop_time")):
+            text = experiment.get(attribute)
+            if text is not None:
+                sim[key] = _xml_number(text, f"{where}: DefaultExperiment {attribute}")
         step = _osp_step(experiment, "osp:Algorithm/osp:FixedStepAlgorithm")
         if step is not None:
             sim["step"] = step
@@ -364,6 +378,8 @@ def scenario_data_from_ssd(ssd_path: Path, where: str) -> dict[str, Any]:
         kind = element.get("type", "application/x-fmu-sharedlibrary")
         if kind != "application/x-fmu-sharedlibrary":
             raise ScenarioError(f"{where}: component '{name}' has type {kind}, not an FMU")
+        if name in components:
+            raise ScenarioError(f"{where}: two components are named '{name}'")
         source = element.get("source", "")
         fmu = (base / source).resolve()
         if ":" in source.split("/")[0] or not fmu.is_file():
@@ -402,6 +418,8 @@ def extract_ssp(path: Path) -> Path:
     """Unzip an .ssp into a private temporary folder (removed at exit); return the folder."""
     if not path.exists():
         raise ScenarioError(f"{path}: no such SSP file")
+    if not path.is_file():
+        raise ScenarioError(f"{path}: not a file (an SSP package is a zip file)")
     folder = tempfile.mkdtemp(prefix="kneecosim_ssp_")
     _EXTRACTED.append(folder)
     try:
@@ -432,11 +450,11 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from kneecosim.orchestration.cli import apply_stop_time, fmu_resolver, load_any, parse_overrides
     from kneecosim.orchestration.scenario import apply_overrides
 
-    scenario = load_any(Path(args.scenario))
-    apply_stop_time(scenario, args.stop_time)
+    scenario = apply_stop_time(load_any(Path(args.scenario)), args.stop_time)
     if args.algorithm:
-        scenario.algorithm = args.algorithm
-    apply_overrides(scenario, parse_overrides(args.set or []))
+        sim = scenario.simulation.model_copy(update={"algorithm": args.algorithm})
+        scenario = scenario.replaced(simulation=sim)
+    scenario = apply_overrides(scenario, parse_overrides(args.set or []))
     out = Path(args.out) if args.out else Path(args.scenario).with_suffix(".ssp")
     export_ssp(scenario, out, fmu_resolver(args.build_dir))
     print(out)

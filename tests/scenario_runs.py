@@ -14,7 +14,7 @@ SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 def run_named(name: str, resolve, **overrides: Any) -> tuple[dict, dict]:
     """Run scenarios/<name>.toml with start-value overrides; assert it completed."""
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
-    apply_overrides(scenario, overrides)
+    scenario = apply_overrides(scenario, overrides)
     summary, data = run_single(scenario, None, resolve)
     assert summary["status"] == "ok", summary["message"]
     return summary, data

@@ -70,27 +70,27 @@ BAD_INPUTS = [
     BadInput(
         "unknown section",
         replace=(("[simulation]", "[simulatoin]"),),
-        expect=(SCN, "unknown section(s) simulatoin"),
+        expect=(SCN, "simulatoin: unknown key (expected: cases, components"),
     ),
     BadInput(
         "unknown [simulation] key",
         replace=(("stop_time = 0.1", "stoptime = 0.1"),),
-        expect=(SCN, "[simulation]: unknown key(s) stoptime"),
+        expect=(SCN, "simulation.stoptime: unknown key (expected: algorithm"),
     ),
     BadInput(
         "unknown key in a component",
         replace=(("parameters = { gain = 2.0 }", "params = { gain = 2.0 }"),),
-        expect=(SCN, "component 'a': unknown key(s) params"),
+        expect=(SCN, "components.a.params: unknown key (expected: fmu, parameters, step)"),
     ),
     BadInput(
         "[simulation] not a table",
         scenario='simulation = 5\n[components.a]\nfmu = "{probe}"\n',
-        expect=(SCN, "[simulation] must be a table"),
+        expect=(SCN, "simulation: must be a table, got 5"),
     ),
     BadInput(
         "events not a list",
         replace=(("record = [", "events = 3\nrecord = ["),),
-        expect=(SCN, "events must be a list"),
+        expect=(SCN, "events: must be a list, got 3"),
     ),
     BadInput(
         "unknown FMU name",
@@ -119,7 +119,7 @@ BAD_INPUTS = [
     BadInput(
         "component name with a dot",
         replace=(("[components.b]", '[components."b.c"]'),),
-        expect=(SCN, "component name 'b.c'"),
+        expect=(SCN, "instance name 'b.c' contains '.'"),
     ),
     BadInput(
         "connection without an arrow",
@@ -129,7 +129,7 @@ BAD_INPUTS = [
     BadInput(
         "connection: unknown instance",
         replace=(('"a.angle -> b.angle_in"', '"c.angle -> b.angle_in"'),),
-        expect=(SCN, "connection source 'c.angle'", "no component 'c'"),
+        expect=(SCN, "connections[0] source 'c.angle'", "no component 'c'"),
     ),
     BadInput(
         "connection: unknown variable",
@@ -182,24 +182,24 @@ BAD_INPUTS = [
         replace=(
             ('[components.b]\nfmu = "{probe}"', '[components.b]\nfmu = "{probe}"\nstep = 0.015'),
         ),
-        expect=(SCN, "component 'b': step 0.015 s is not an integer multiple", "0.01 s"),
+        expect=(SCN, "components.b.step 0.015 s is not a whole multiple", "0.01 s"),
     ),
     BadInput(
         "component step below the base step",
         replace=(
             ('[components.b]\nfmu = "{probe}"', '[components.b]\nfmu = "{probe}"\nstep = 0.001'),
         ),
-        expect=(SCN, "component 'b': step 0.001 s is not an integer multiple"),
+        expect=(SCN, "components.b.step 0.001 s is not a whole multiple"),
     ),
     BadInput(
         "run length not a multiple of the step",
         replace=(("stop_time = 0.1", "stop_time = 0.105"),),
-        expect=(SCN, "stop_time - start_time = 0.105 s is not an integer multiple"),
+        expect=(SCN, "stop_time - start_time = 0.105 s must be a whole number"),
     ),
     BadInput(
         "output interval not a multiple of the step",
         replace=(("step = 0.01", "step = 0.01\noutput_interval = 0.025"),),
-        expect=(SCN, "output_interval 0.025 s is not an integer multiple"),
+        expect=(SCN, "simulation.output_interval 0.025 s must be a whole multiple"),
     ),
     BadInput(
         "stop before start",
@@ -209,12 +209,12 @@ BAD_INPUTS = [
     BadInput(
         "zero step",
         replace=(("step = 0.01", "step = 0.0"),),
-        expect=(SCN, "simulation.step must be positive"),
+        expect=(SCN, "simulation.step: must be greater than 0"),
     ),
     BadInput(
         "non-finite step_timeout",
         replace=(("step = 0.01", "step = 0.01\nstep_timeout = inf"),),
-        expect=(SCN, "simulation.step_timeout must be finite"),
+        expect=(SCN, "simulation.step_timeout: must be a finite number"),
     ),
     BadInput(
         "parameter NaN",
@@ -269,7 +269,7 @@ BAD_INPUTS = [
     BadInput(
         "event before the start",
         scenario=BASE + '[[events]]\ntime = -1.0\nset = { "b.count_in" = 1 }\n',
-        expect=(SCN, "events[0] at t=-1.0 s is before the start time"),
+        expect=(SCN, "events: the event at t=-1.0 s is outside the run"),
     ),
     BadInput(
         "event on a connected input",
@@ -284,7 +284,7 @@ BAD_INPUTS = [
     BadInput(
         "metric on a column not recorded",
         scenario=BASE + '[[metrics]]\nname = "m"\nkind = "max"\nsignal = "b.torque"\n',
-        expect=(SCN, "metric 'm': signal 'b.torque' is not recorded"),
+        expect=(SCN, "metrics[0].signal: 'b.torque' of metric 'm' is not recorded"),
     ),
     BadInput(
         "--set on an unknown variable",
@@ -309,12 +309,12 @@ BAD_INPUTS = [
     BadInput(
         "--set without an instance",
         args=("--set", "gain=3"),
-        expect=("--set: name 'gain' must be written 'instance.variable'",),
+        expect=("--set 'gain=3': the name must be written 'instance.variable'",),
     ),
     BadInput(
         "--stop-time before the start",
         args=("--stop-time", "-1"),
-        expect=("--stop-time -1.0 must be after the start time 0.0",),
+        expect=("--stop-time -1.0: must be a finite time after the start time 0.0",),
     ),
     BadInput(
         "--stop-time not a number",
@@ -324,7 +324,7 @@ BAD_INPUTS = [
     BadInput(
         "--stop-time NaN",
         args=("--stop-time", "nan"),
-        expect=("--stop-time nan must be after the start time",),
+        expect=("--stop-time nan: must be a finite time after the start time",),
     ),
     BadInput(
         "--out under a file",
@@ -340,7 +340,7 @@ BAD_INPUTS = [
         "scenario is a folder",
         argv=("run", "{dir}/folder.toml"),
         files={"folder.toml/x": b""},
-        expect=("folder.toml: cannot read the scenario: Is a directory",),
+        expect=("folder.toml: not a file (a scenario file is TOML text)",),
     ),
     BadInput(
         "scenario not UTF-8",

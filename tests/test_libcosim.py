@@ -83,7 +83,9 @@ def test_fes_step_matches_in_libcosim(tmp_path, build_dir):
     if not path.exists():
         pytest.skip("scenarios/fes_step.toml not written yet")
     scenario = load_scenario(path)
-    scenario.algorithm = "jacobi"  # libcosim's coupling; same steps (controller 10 ms)
+    scenario = scenario.replaced(
+        simulation=scenario.simulation.model_copy(update={"algorithm": "jacobi"})
+    )  # libcosim's coupling; same steps (controller 10 ms)
     ssp = export_ssp(scenario, tmp_path / "fes_step.ssp", lambda n: build_fmu(n, build_dir))
     ours, theirs = both(ssp, build_dir)
     assert np.array_equal(ours["time"], theirs["time"])

@@ -9,7 +9,6 @@ settings `kneecosim doctor` prints, and fes_step with the one-line swap KneeJoin
 
 from __future__ import annotations
 
-import copy
 import math
 from pathlib import Path
 
@@ -158,8 +157,8 @@ def test_native_plant_refuses_invalid_calls(plants):
 @pytest.mark.skipif(not FES_STEP.exists(), reason="scenarios/fes_step.toml not written yet")
 def test_fes_step_with_the_native_plant_matches(build_dir):
     scenario = load_scenario(FES_STEP)
-    swapped = copy.deepcopy(scenario)
-    swapped.components["knee"].fmu = "KneeJointC"  # the one-line change of the scenario
+    knee = scenario.components["knee"].model_copy(update={"fmu": "KneeJointC"})
+    swapped = scenario.model_copy(update={"components": {**scenario.components, "knee": knee}})
 
     def resolve(name: str) -> Path:
         return build_fmu(name, build_dir)

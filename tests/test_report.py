@@ -105,7 +105,7 @@ def test_every_criterion_has_a_value_and_a_mark(report):
     # every [[criteria]] of the scenarios run, under the run's name
     for run, scenario in (("fes_step_mpc", "fes_step"), ("aan_passive", "aan_passive")):
         for crit in load_scenario(REPO / "scenarios" / f"{scenario}.toml").criteria:
-            assert f"{run}.{crit['metric']}" in criteria
+            assert f"{run}.{crit.metric}" in criteria
     # the cross-run comparisons and the benchmark targets of issue 2
     for key in (
         "fes_step.pp_converges",

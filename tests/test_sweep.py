@@ -9,6 +9,7 @@ import argparse
 import csv
 import json
 import math
+import re
 import shutil
 from collections import Counter
 from pathlib import Path
@@ -174,9 +175,9 @@ def test_draws_follow_the_declared_distributions(tmp_path):
     "parameter, message",
     [
         ('name = "knee.J"\nnormal = { relative_sd = 0.1 }\nvalues = [1]', "exactly one of"),
-        ('name = "knee.J"\nnormal = { spread = 0.1 }', "unknown key(s) spread"),
+        ('name = "knee.J"\nnormal = { spread = 0.1 }', "parameters[0].normal.spread: unknown key"),
         ('name = "knee.J"\nuniform = { low = 2.0, high = 1.0 }', "high is below low"),
-        ('name = "knee.J"\ngrid = { start = 0.1, stop = 0.2 }', "grid needs start, stop and num"),
+        ('name = "knee.J"\ngrid = { start = 0.1, stop = 0.2 }', "parameters[0].grid.num: missing"),
         ('name = "kneeJ"\nvalues = [1]', "instance.variable"),
     ],
 )
@@ -185,7 +186,7 @@ def test_bad_sweep_files_are_one_line_errors(tmp_path, parameter, message):
     path.write_text(
         f'[sweep]\nbase = "b.toml"\nsamples = 2\nseed = 1\n[[parameters]]\n{parameter}\n'
     )
-    with pytest.raises(ScenarioError, match=message.replace("(", r"\(").replace(")", r"\)")):
+    with pytest.raises(ScenarioError, match=re.escape(message)):
         load_sweep(path)
 
 

@@ -27,7 +27,7 @@ MEASURE_SOLVE_TIME = {"controller.measure_solve_time": True}
 def _scenario(path: Path, overrides: dict[str, Any] | None):
     scenario = load_scenario(path)
     if overrides:
-        apply_overrides(scenario, overrides)
+        scenario = apply_overrides(scenario, overrides)
     return scenario
 
 

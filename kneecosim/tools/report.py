@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import base64
-import copy
 import fnmatch
 import html
 import importlib.metadata
@@ -129,9 +128,11 @@ class Experiment:
     labels: dict[str, str] = field(default_factory=dict)  # legend labels, when not the runs'
 
 
-def _m(name: str, kind: str, signal: str, **spec: Any) -> dict[str, Any]:
+def _m(name: str, kind: str, signal: str, **spec: Any) -> Any:
     """A metric the report's comparisons need (a generic kind of orchestration.metrics)."""
-    return {"name": f"report_{name}", "kind": kind, "signal": signal, **spec}
+    from kneecosim.orchestration.metric_schema import Metric
+
+    return Metric(name=f"report_{name}", kind=kind, signal=signal, **spec)
 
 
 _PHI_ERR = {"reference": "reference.phi_ref", "scale": DEG}
@@ -1193,8 +1194,7 @@ def _run(spec: RunSpec, ctx: ReportContext, out: Path, figure: bool) -> RunResul
                 folder=folder / case.name if case else folder,
             )
         )
-    shown = copy.deepcopy(scenario)  # as run: with the report's overrides, for the page
-    apply_overrides(shown, dict(spec.overrides))
+    shown = apply_overrides(scenario, dict(spec.overrides))  # as run, for the page
     result = RunResult(spec, shown, summary, wall, cases, error)
     if spec.metrics:
         for c in cases:
@@ -1212,17 +1212,17 @@ def scenario_checks(result: RunResult) -> list[Check]:
         where = c.label
         by_metric = {crit["metric"]: crit for crit in c.criteria}
         for spec in sc_criteria:
-            metric = spec["metric"]
+            metric = spec.metric
             if result.spec.agreed is not None and metric not in result.spec.agreed:
                 continue
             got = by_metric.get(metric)
-            lo, hi = spec.get("min"), spec.get("max")
+            lo, hi = spec.min, spec.max
             bound = " and ".join(
                 ([f">= {fmt(lo)}"] if lo is not None else [])
                 + ([f"<= {fmt(hi)}"] if hi is not None else [])
             )
-            label = spec.get("label", metric)
-            source = spec.get("source", "")
+            label = spec.label or metric
+            source = spec.source or ""
             if got is None:
                 why = result.error or f"{c.status}: {c.message}"
                 out.append(
@@ -1384,7 +1384,7 @@ def _figure(exp: Experiment, results: Results, out: Path, plot_runs) -> tuple[Pa
             runs.append((exp.labels.get(name, RUNS[name].label), data))
     if not runs:
         return None, "no figure: the runs failed"
-    layout = copy.deepcopy(results.runs[exp.figure[0]].scenario.plot)
+    layout = results.runs[exp.figure[0]].scenario.plot.layout()
     layout["title"] = exp.title
     target = plot_runs(layout, runs, out / "figures" / f"{exp.key}.png")
     note = "" if len(runs) == len(exp.figure) else "some runs failed and are not drawn"
