@@ -30,6 +30,7 @@ COMMAND_MODULES: list[str] = [
     "kneecosim.tools.geometry",
     "kneecosim.tools.report",
     "kneecosim.tools.identify",
+    "kneecosim.tools.catalogue",
 ]
 
 
@@ -131,9 +132,34 @@ def add_override_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stop-time", type=float, default=None, help="simulated stop time, s")
 
 
+def add_output_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--format csv|mat|parquet`` and ``--figure-format svg|pdf`` (see ``output_formats``)."""
+    from kneecosim.orchestration.output_formats import FIGURE_FORMATS, FORMATS
+
+    parser.add_argument(
+        "--format",
+        choices=list(FORMATS),
+        default="csv",
+        help="results file: csv (default, streamed), mat (MATLAB, one struct per instance) or "
+        "parquet; the units of every column are in results.json beside it",
+    )
+    parser.add_argument(
+        "--figure-format",
+        action="append",
+        choices=list(FIGURE_FORMATS),
+        help="also save the figure in this format besides figure.png (repeatable)",
+    )
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
+    from kneecosim.orchestration.output_formats import OutputFormatError, check_formats
     from kneecosim.orchestration.runner import run_scenario
 
+    figure_formats = tuple(dict.fromkeys(args.figure_format or []))
+    try:
+        check_formats(args.format, figure_formats)
+    except OutputFormatError as exc:
+        raise UsageError(str(exc)) from None
     scenario = apply_stop_time(load_any(Path(args.scenario)), args.stop_time)
     for params_file in args.params or []:  # like the scenario file's own values: later
         # files, then a case's set, then --set win
@@ -150,10 +176,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
         overrides,
         progress=not args.quiet and sys.stderr.isatty(),
         abandon_hung_steps=True,
+        output_format=args.format,
+        figure_formats=figure_formats,
     )
     status = summary["status"]
     line = f"{scenario.name}: {status} ({summary.get('message', '')}); results in {out}"
-    print(line, file=sys.stdout if status == "ok" else sys.stderr, flush=True)
+    ended_normally = status in ("ok", "terminated")
+    print(line, file=sys.stdout if ended_normally else sys.stderr, flush=True)
     for case in summary.get("cases", [summary]):
         if DEBUG and case.get("traceback"):  # a bug in the master stopped the run
             print(case["traceback"], file=sys.stderr, end="")
@@ -164,7 +193,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             shown = f"{value:.4g}" if isinstance(value, float) else str(value)
             prefix = f"[{case['case']}] " if "case" in case else ""
             print(f"  {mark} {prefix}{crit['label']}: {shown}")
-    return 0 if status == "ok" else 1
+    return 0 if ended_normally else 1
 
 
 def make_output_folder(out: Path) -> None:
@@ -209,6 +238,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_output_arguments(p)
     p.set_defaults(func=_cmd_run)
 
     for name in COMMAND_MODULES:
