@@ -164,7 +164,9 @@ def run_in_c_host(
 
     md = fmpy.read_model_description(str(fmu))
     vrs = {v.name: v.valueReference for v in md.modelVariables}
-    unzipdir = fmpy.extract(str(fmu))
+    from kneecosim.orchestration.safe_archive import extract_archive
+
+    unzipdir = str(extract_archive(fmu, prefix="kneecosim_doctor_"))
     args = [
         str(host_executable(build_dir)),
         unzipdir,

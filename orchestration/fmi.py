@@ -19,6 +19,8 @@ from typing import Any
 import fmpy
 from fmpy.model_description import ModelDescription, ScalarVariable
 
+from kneecosim.orchestration.safe_archive import check_archive, extract_archive
+
 FMI_OK, FMI_WARNING, FMI_DISCARD, FMI_ERROR, FMI_FATAL, FMI_PENDING = range(6)
 STATUS_NAMES = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 
@@ -159,7 +161,13 @@ class FmuFile:
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
+        check_archive(self.path)  # bounded before fmpy inflates modelDescription.xml
         self.description: ModelDescription = fmpy.read_model_description(str(self.path))
+        if str(self.description.fmiVersion).startswith("1."):
+            raise ValueError(
+                f"FMI {self.description.fmiVersion} is not supported (FMI 2.0 and 3.0 "
+                "co-simulation FMUs are)"
+            )
         if self.description.coSimulation is None:
             raise ValueError(f"{self.path}: the FMU does not support co-simulation")
         self.fmi_version = self.description.fmiVersion
@@ -181,7 +189,7 @@ class FmuFile:
 
     def unzip(self) -> str:
         if self._unzipdir is None:
-            self._unzipdir = fmpy.extract(str(self.path))
+            self._unzipdir = str(extract_archive(self.path, prefix="kneecosim_fmu_"))
         return self._unzipdir
 
     def cleanup(self) -> None:

@@ -32,6 +32,7 @@ from xml.etree import ElementTree as ET
 import fmpy
 
 from kneecosim import __version__
+from kneecosim.orchestration.safe_archive import ArchiveError, check_archive, extract_archive
 from kneecosim.orchestration.scenario import Scenario, ScenarioError, scenario_from_dict
 
 NS = {
@@ -153,6 +154,10 @@ def build_ssd(scenario: Scenario, fmu_paths: dict[str, Path], resources: dict[st
     elements = _sub(system, "ssd:Elements")
     units: dict[str, dict[str, str]] = {}
     for comp in scenario.components.values():
+        try:
+            check_archive(fmu_paths[comp.name])
+        except ArchiveError as exc:
+            raise ScenarioError(f"{scenario.where}: component '{comp.name}': {exc}") from None
         md = fmpy.read_model_description(str(fmu_paths[comp.name]))
         for unit in md.unitDefinitions:
             base = unit.baseUnit
@@ -269,6 +274,19 @@ def _remove_extracted() -> None:
         shutil.rmtree(folder, ignore_errors=True)
 
 
+def inside_package(base: Path, source: str) -> Path | None:
+    """The file a package-relative ``source`` names, or None when it is not a file inside the
+    package folder ``base``: an absolute path, a URI (``file:``, a drive letter), a path that
+    climbs out (``..``, or a link pointing out) and a missing file are all refused alike."""
+    if not source or source.startswith(("/", "\\")) or ":" in source.split("/")[0]:
+        return None
+    root = base.resolve()
+    path = (root / source).resolve()
+    if root not in path.parents or not path.is_file():
+        return None
+    return path
+
+
 def _ssv_parameters(pset: ET.Element, where: str) -> dict[str, Any]:
     values: dict[str, Any] = {}
     for param in pset.iterfind("ssv:Parameters/ssv:Parameter", NS):
@@ -302,8 +320,8 @@ def _component_parameters(element: ET.Element, base: Path, where: str) -> dict[s
             raise ScenarioError(f"{where}: ParameterMapping and prefixes are not supported")
         source = binding.get("source")
         if source:
-            path = (base / source).resolve()
-            if not path.is_file() or base.resolve() not in path.parents:
+            path = inside_package(base, source)
+            if path is None:
                 raise ScenarioError(f"{where}: parameter source '{source}' not in the package")
             pset = ET.parse(path).getroot()
         else:
@@ -365,8 +383,8 @@ def scenario_data_from_ssd(ssd_path: Path, where: str) -> dict[str, Any]:
         if kind != "application/x-fmu-sharedlibrary":
             raise ScenarioError(f"{where}: component '{name}' has type {kind}, not an FMU")
         source = element.get("source", "")
-        fmu = (base / source).resolve()
-        if ":" in source.split("/")[0] or not fmu.is_file():
+        fmu = inside_package(base, source)
+        if fmu is None:
             raise ScenarioError(
                 f"{where}: component '{name}': source '{source}' is not an FMU in the package"
             )
@@ -402,19 +420,19 @@ def extract_ssp(path: Path) -> Path:
     """Unzip an .ssp into a private temporary folder (removed at exit); return the folder."""
     if not path.exists():
         raise ScenarioError(f"{path}: no such SSP file")
+    if not path.is_file():
+        raise ScenarioError(f"{path}: not an SSP package (not a file)")
     folder = tempfile.mkdtemp(prefix="kneecosim_ssp_")
     _EXTRACTED.append(folder)
     try:
-        with zipfile.ZipFile(path) as zf:
-            for info in zf.infolist():
-                target = (Path(folder) / info.filename).resolve()
-                if Path(folder).resolve() not in target.parents:
-                    raise ScenarioError(f"{path}: unsafe path '{info.filename}' in the package")
-            zf.extractall(folder)
-    except zipfile.BadZipFile:
-        raise ScenarioError(f"{path}: not an SSP package (not a zip file)") from None
-    if not (Path(folder) / SSD_NAME).exists():
-        raise ScenarioError(f"{path}: the package has no {SSD_NAME}")
+        extract_archive(path, folder)
+        if not (Path(folder) / SSD_NAME).is_file():
+            raise ScenarioError(f"{path}: the package has no {SSD_NAME}")
+    except (ArchiveError, ScenarioError) as exc:
+        shutil.rmtree(folder, ignore_errors=True)  # now, not at exit: nothing of it is used
+        if "not a zip archive" in str(exc):
+            raise ScenarioError(f"{path}: not an SSP package (not a zip file)") from None
+        raise ScenarioError(str(exc)) from None
     return Path(folder)
 
 
