@@ -24,6 +24,8 @@ import tempfile
 import zipfile
 from pathlib import Path, PurePosixPath
 
+from kneecosim.orchestration.scenario import ScenarioError
+
 #: Default cap on the total uncompressed size of one archive: 1 GiB.
 DEFAULT_MAX_UNCOMPRESSED_MB = 1024
 #: Default cap on one member's uncompressed / compressed size (deflate of ordinary FMU content,
@@ -34,8 +36,9 @@ RATIO_FLOOR_BYTES = 1 << 20
 _CHUNK = 1 << 20
 
 
-class ArchiveError(ValueError):
-    """An archive kneecosim refuses to open: unsafe paths or a decompression bomb."""
+class ArchiveError(ScenarioError):
+    """An archive kneecosim refuses to open: unsafe paths or a decompression bomb (bad input:
+    the command line reports it in one line, exit status 2)."""
 
 
 def max_uncompressed_bytes() -> int:

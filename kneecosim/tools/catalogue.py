@@ -93,6 +93,9 @@ def fmu_variables(path: Path) -> tuple[dict[str, Any], list[VariableInfo]]:
     """(header, variables) of an FMU, read from its modelDescription.xml with fmpy."""
     from fmpy import read_model_description
 
+    from kneecosim.orchestration.safe_archive import check_archive
+
+    check_archive(path)  # bounded before fmpy inflates modelDescription.xml
     md = read_model_description(str(path))
     variables = []
     for v in md.modelVariables:
