@@ -3,7 +3,8 @@
 Thin adapters of models/orthosis_hardware.py. The encoder sits between the knee and the
 controller (angle and velocity as the controller sees them); the motor between the controller
 and the knee (the torque the knee receives). Defaults: parameters.DEFAULT_ORTHOSIS_HARDWARE;
-all-zero parameters (IDEAL_ORTHOSIS_HARDWARE) pass the exact values through.
+all-zero parameters (IDEAL_ORTHOSIS_HARDWARE) pass the exact values through. Sample-and-hold:
+the outputs are computed in the step from that step's inputs (no direct feedthrough).
 """
 
 from __future__ import annotations
@@ -60,7 +61,6 @@ class OrthosisEncoder(BlockAdapter):
             _PHI0,
             "rad",
             "Encoder angle",
-            depends_on=("phi",),
         ),
         Var(
             "dphi_measured",
@@ -68,7 +68,6 @@ class OrthosisEncoder(BlockAdapter):
             0.0,
             "rad/s",
             "Velocity by filtered differentiation",
-            depends_on=("phi", "dphi"),
         ),
     )
 
@@ -143,7 +142,6 @@ class OrthosisMotor(BlockAdapter):
             0.0,
             "N.m",
             "Torque on the knee: motor torque plus friction (extension +)",
-            depends_on=("tau_command", "dphi"),
         ),
         Var("tau_motor", "output", 0.0, "N.m", "Motor torque after delay and bandwidth"),
     )

@@ -1,7 +1,8 @@
 """Every physical and control parameter of kneecosim, in one place, with its source.
 
-Sources: [FES] Mohammed et al., Control Eng. Practice 20 (2012); [AAN] the EMG-driven orthosis
-paper; MODELS.md = ../shared/MODELS.md. "chosen" marks a value the papers do not give, with why.
+Sources: [FES] Mohammed et al., Control Eng. Practice 20 (2012); [AAN] Hassani, Mohammed, Amirat,
+Robotics: Science and Systems IX (2013); docs/physics.md §N = the project's physics contract.
+"chosen" marks a value the papers do not give, with why.
 All values in SI units (angles in rad).
 """
 
@@ -14,7 +15,7 @@ G = 9.81  # m/s^2
 
 
 # --------------------------------------------------------------------------------------
-# Knee joint plant, MODELS.md section 1
+# Knee joint plant, docs/physics.md §1
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class KneeParams:
@@ -25,7 +26,8 @@ class KneeParams:
     B: float  # N m s/rad, viscous damping
     K: float  # N m/rad, joint elasticity
     phi_r: float = math.pi / 2  # rad, rest angle of the elastic term (chosen: hanging position)
-    # Hard stops (chosen, MODELS.md 1): stiff spring-damper outside [phi_stop_low, phi_stop_high]
+    # Hard stops (chosen, docs/physics.md §1): stiff spring-damper outside
+    # [phi_stop_low, phi_stop_high]
     phi_stop_low: float = math.radians(-5.0)
     phi_stop_high: float = math.radians(120.0)
     k_stop: float = 200.0  # N m/rad (chosen: stiff but integrable at 1 ms with RK4)
@@ -44,7 +46,7 @@ FES_PARAPLEGIC_2 = KneeParams(J=0.2092, tau_g=5.6162 * G * 0.2026, B=0.0897, K=0
 # about the shank's centre of mass; about the knee axis (parallel axis) I + m l_c^2 = 0.353 kg m^2
 # (De Leva: 0.36). The physically consistent alternative to FES_HEALTHY (docs/physics.md 1).
 FES_HEALTHY_KNEE_AXIS = replace(FES_HEALTHY, J=0.1682 + 4.8852 * 0.1946**2)
-# [AAN] Table I: subject + orthosis, rest at phi_r = pi/2 (MODELS.md section 0).
+# [AAN] Table I: subject + orthosis, rest at phi_r = pi/2 (docs/physics.md §0).
 AAN_SUBJECT = KneeParams(J=0.7, tau_g=18.0, B=2.0, K=4.0)
 
 KNEE_PRESETS: dict[str, KneeParams] = {
@@ -63,7 +65,7 @@ FES_HEALTHY_RELATIVE_SD = {"B": 0.064845, "K": 0.02266}
 
 
 # --------------------------------------------------------------------------------------
-# DEMAR quadriceps, MODELS.md section 2
+# DEMAR quadriceps, docs/physics.md §2
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class QuadricepsGeometry:
@@ -77,7 +79,7 @@ class QuadricepsGeometry:
 
 @dataclass(frozen=True)
 class DemarParams:
-    """Bestel-Sorine/DEMAR muscle, [FES] eq. (4), (8), Table 5, MODELS.md 2."""
+    """Bestel-Sorine/DEMAR muscle, [FES] eq. (4), (8), Table 5, docs/physics.md §2."""
 
     Ks: float = 1e4  # N/m, serial element stiffness (Table 5)
     Lc0: float = 0.41  # m, contractile element rest length (Table 5)
@@ -86,7 +88,7 @@ class DemarParams:
     u_ch: float = 10.0  # 1/s
     Fm: float = 800.0  # N
     Km: float = 1e4  # N/m
-    # Full model: pulse-driven chemical control (chosen, MODELS.md 2).
+    # Full model: pulse-driven chemical control (chosen, docs/physics.md §2).
     U_c: float = 36.0  # 1/s, contraction rate for T_c after each pulse
     U_r: float = 1.33  # 1/s, relaxation rate until the next pulse
     T_c: float = 0.010  # s
@@ -98,7 +100,7 @@ class DemarParams:
 
 @dataclass(frozen=True)
 class StimulationParams:
-    """Pulse train and recruitment curve alpha(PW) at fixed current (chosen, MODELS.md 2)."""
+    """Pulse train and recruitment curve alpha(PW) at fixed current (chosen, docs/physics.md §2)."""
 
     frequency: float = 25.0  # Hz ([FES])
     current: float = 0.150  # A ([FES] 2.6.2: maximal current 150 mA)
@@ -109,7 +111,7 @@ class StimulationParams:
 
 
 # --------------------------------------------------------------------------------------
-# [FES] controllers, MODELS.md section 3
+# [FES] controllers, docs/physics.md §3
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class MpcParams:
@@ -122,7 +124,7 @@ class MpcParams:
     R: float = 0.5
     phi_min: float = 0.0  # rad
     phi_max: float = math.pi / 2  # rad
-    # Units of Q and R (MODELS.md 3 asks them stated): Q = 1 weighs (y - w)^2 with y in
+    # Units of Q and R (docs/physics.md §3 asks them stated): Q = 1 weighs (y - w)^2 with y in
     # degrees; R = 0.5 weighs (dv / v_scale)^2, v normalised by v_scale (rad/s^3).
     # Tuned (chosen) for [FES] Fig. 14's contrast: 8 rad/s^3 (about 1/190 of |a6 a5 F| ~ 1500
     # rad/s^3 at 45 deg) with the reference time constant below keeps alpha off both limits
@@ -160,11 +162,11 @@ DEFAULT_POLE_PLACEMENT = PolePlacementParams()
 
 # --------------------------------------------------------------------------------------
 # [AAN] orthosis chain: Hill muscles, EMG processing, AAN law, simulated wearer
-# (MODELS.md sections 4, 5; muscle order RF, VL, VM, VI, SM, ST, BL, BS as geometry.py)
+# (docs/physics.md §4, §5; muscle order RF, VL, VM, VI, SM, ST, BL, BS as geometry.py)
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class HillMuscleParams:
-    """Stiff-tendon Hill muscles, [AAN] eqs. (4)-(9), MODELS.md 4. Lengths in m, forces in N.
+    """Stiff-tendon Hill muscles, [AAN] eqs. (4)-(9), docs/physics.md §4. Lengths in m, forces in N.
 
     ``S_c`` scales the geometry's l_mt (and so r = d(S_c l_mt)/dphi, [AAN] III.A Step II).
     v_max = v_max_factor * l_o_m per second ([AAN]: 10 l_o_m/s).
@@ -202,6 +204,25 @@ AAN_LITERATURE = HillMuscleParams(
     S_c=(1.0, 1.0, 1.15, 1.0, 1.0, 1.0, 1.0, 1.0),
     label="[AAN] Table II literature",
 )
+
+
+# The muscle parameters of the OpenSim model the geometry comes from (gait2392, docs/physics.md
+# §4a table: F_max, l_opt, l_ts; S_c = 1). Chosen for the simulated wearer: they belong to the
+# geometry they are used with, every fibre stays above 0.2 l_o_m over 0..90 deg (Table II's sets
+# take rectus femoris to 0), and the torques meet both anchors of docs/physics.md §4a: about
+# 216 N m of maximal extension and 99 N m of hamstring flexion at 45 deg (Table II literature:
+# 191 and 76; identified: 217 and 29).
+GAIT2392_MUSCLES = HillMuscleParams(
+    l_o_m=(0.1140, 0.0840, 0.0890, 0.0870, 0.0800, 0.2010, 0.1090, 0.1730),
+    l_s_t=(0.3100, 0.1570, 0.1260, 0.1360, 0.3590, 0.2555, 0.3260, 0.0890),
+    F_max=(1169.0, 1871.0, 1294.0, 1365.0, 1288.0, 410.0, 896.0, 804.0),
+    S_c=(1.0,) * 8,
+    label="gait2392 (OpenSim)",
+)
+# Plausible normalised fibre length over the motion range (chosen): within 0.5-1.5 l_o_m the
+# force-length curve of [AAN] eq. (6) (gamma = 0.45) keeps f_l >= exp(-0.25/0.45) = 0.57;
+# outside, the muscle loses most of its force from length alone.
+FIBRE_LENGTH_PLAUSIBLE = (0.5, 1.5)
 
 
 @dataclass(frozen=True)
@@ -297,7 +318,7 @@ DEFAULT_AAN_GAINS = AanGains()
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class ObserverParams:
-    """EKF on the simplified model (MODELS.md 3: only phi is measured). All values chosen.
+    """EKF on the simplified model (docs/physics.md §3: only phi is measured). All values chosen.
 
     Noise intensities are continuous-time (per second) for [Kc, Fc, phi, phi'].
     """
@@ -342,7 +363,7 @@ FES_OFFSET_FREE = False  # the paper's law (the default); True: the labelled ext
 FES_BIAS_TIME_CONSTANT = 0.2  # s
 # Alternative pulse-rate preset (chosen): with U_r = 1.33/s the force relaxes only
 # 1 - exp(-U_r (1/f - T_c)/D), 3-4 %, between pulses, a 6-9 N peak-to-peak ripple at alpha =
-# 0.25 (MODELS.md 2, corrected). Faster relaxation with the same duty-cycle average
+# 0.25 (docs/physics.md §2, corrected). Faster relaxation with the same duty-cycle average
 # (d U_c + (1-d) U_r = u_ch = 10/s) and Fm_full, Km_full rescaled by u_ch/(d U_c) gives a
 # ~25-30 N ripple, for users whose muscle relaxes faster.
 DEMAR_STRONG_RIPPLE = replace(
@@ -355,7 +376,7 @@ DEMAR_STRONG_RIPPLE = replace(
 
 
 # --------------------------------------------------------------------------------------
-# Identification, MODELS.md section 6 (identification engineer; models/identification.py)
+# Identification, docs/physics.md §6 (identification engineer; models/identification.py)
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class IdentificationSettings:
@@ -394,8 +415,8 @@ class IdentificationSettings:
 
 DEFAULT_IDENTIFICATION = IdentificationSettings()
 
-# UCI lower-limb EMG data set, subject 5 (MODELS.md 4b). Its files give no body mass, height or
-# sex: chosen typical adult male values for the De Leva shank-foot parameters.
+# UCI lower-limb EMG data set, subject 5 (docs/physics.md §4b). Its files give no body mass,
+# height or sex: chosen typical adult male values for the De Leva shank-foot parameters.
 UCI_SUBJECT_MASS = 75.0  # kg (chosen)
 UCI_SUBJECT_HEIGHT = 1.75  # m (chosen)
 UCI_SUBJECT_SEX = "male"  # (chosen)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import os
 import sys
 import time
@@ -12,14 +11,22 @@ from typing import Any
 
 from kneecosim.orchestration.master import FmuResolver, RunResult, System
 from kneecosim.orchestration.metrics import (
-    KINDS,
     MetricError,
     compute_metrics,
     criteria_for_case,
     evaluate_criteria,
 )
+from kneecosim.orchestration.output_formats import describe_columns, write_outputs
 from kneecosim.orchestration.recorder import Recorder, write_summary
-from kneecosim.orchestration.scenario import Scenario, ScenarioError, apply_overrides
+from kneecosim.orchestration.scenario import (
+    Scenario,
+    ScenarioError,
+    apply_overrides,
+    check_recorded,
+)
+
+#: Run statuses that are no failure: the stop time reached, or an FMU asked to end the run.
+ENDED_NORMALLY = ("ok", "terminated")
 
 
 def _progress_bar(scenario: Scenario, enabled: bool) -> tuple[Callable[[float], None] | None, Any]:
@@ -49,27 +56,6 @@ def warn(message: str) -> None:
     print(f"kneecosim: warning: {' '.join(message.split())}", file=sys.stderr, flush=True)
 
 
-def check_metric_declarations(scenario: Scenario, columns: list[str]) -> None:
-    """Metric declarations that cannot fit the recorded columns fail before the run, not after."""
-    known = set(columns) | {"time"}
-    for i, spec in enumerate(scenario.metrics):
-        if not isinstance(spec, dict) or not spec.get("name") or not spec.get("kind"):
-            raise ScenarioError(f"{scenario.where}: metrics[{i}] needs a name and a kind")
-        kind, name = spec["kind"], spec["name"]
-        if kind != "ratio" and kind not in KINDS:
-            raise ScenarioError(
-                f"{scenario.where}: metric '{name}': unknown kind '{kind}' "
-                f"(known: ratio, {', '.join(KINDS)})"
-            )
-        for key in ("signal", "reference"):
-            column = spec.get(key)
-            if column is not None and column not in known:
-                raise ScenarioError(
-                    f"{scenario.where}: metric '{name}': {key} '{column}' is not recorded "
-                    f"(recorded: {', '.join(columns)})"
-                )
-
-
 def _summary(scenario: Scenario, system: System, result: RunResult, rows: int) -> dict[str, Any]:
     summary: dict[str, Any] = {
         "scenario": scenario.name,
@@ -79,6 +65,7 @@ def _summary(scenario: Scenario, system: System, result: RunResult, rows: int) -
         "failed_instance": result.failed_instance,
         "failed_time": result.failed_time,
         "fault": result.fault,
+        "terminated_by": result.terminated_by,
         "start_time": scenario.start_time,
         "stop_time": scenario.stop_time,
         "end_time": result.end_time,
@@ -96,14 +83,16 @@ def _summary(scenario: Scenario, system: System, result: RunResult, rows: int) -
             f"input {n} is not connected and has no start value" for n in system.unconnected_inputs
         ],
     }
-    if result.status != "ok":
+    if result.status not in ENDED_NORMALLY:
         summary["fmu_log"] = result.fmu_log
         if result.traceback:
             summary["traceback"] = result.traceback
     return summary
 
 
-def _abandon(scenario: Scenario, out_dir: Path | None, recorder: Recorder, system: System):
+def _abandon(
+    scenario: Scenario, out_dir: Path | None, recorder: Recorder, system: System, fmt: str
+):
     """The watchdog's last resort for a step stuck in native code: keep the results, exit 1."""
 
     def on_hang(make_result) -> None:
@@ -112,6 +101,7 @@ def _abandon(scenario: Scenario, out_dir: Path | None, recorder: Recorder, syste
             recorder.close()  # whole rows: the main thread is stuck inside the FMU, not writing
             summary = _summary(scenario, system, result, len(recorder.rows))
             if out_dir is not None:
+                _write_outputs(out_dir, recorder, system, fmt)
                 write_summary(out_dir / "summary.json", summary)
             line = f"{scenario.name}: failed ({result.message}); results in {out_dir}"
             print(line, file=sys.stderr, flush=True)
@@ -123,12 +113,24 @@ def _abandon(scenario: Scenario, out_dir: Path | None, recorder: Recorder, syste
     return on_hang
 
 
+def _write_outputs(out_dir: Path, recorder: Recorder, system: System, fmt: str) -> None:
+    """results.json (units) and, unless CSV (streamed), the results file in ``fmt``."""
+
+    def variable(name: str) -> Any:
+        instance, _, var = name.partition(".")
+        return system.components[instance].fmu.variables[var.split("[")[0]]  # an array element
+
+    columns = describe_columns(system.recorded_names, variable)
+    write_outputs(out_dir, recorder.arrays(), columns, fmt)
+
+
 def run_single(
     scenario: Scenario,
     out_dir: Path | None,
     resolve_fmu: FmuResolver,
     progress: bool = False,
     abandon_hung_steps: bool = False,
+    output_format: str = "csv",
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Run one scenario; return (summary, recorded arrays). Writes into out_dir if given.
 
@@ -136,6 +138,8 @@ def run_single(
     the failing step are in results.csv and the arrays. ``abandon_hung_steps`` lets the step
     watchdog end the process (exit status 1, files written) when a step is stuck in native code
     past ``simulation.step_timeout`` (for the CLI; a library caller would rather wait).
+    ``output_format`` is csv (streamed), mat or parquet (written when the run ends); each comes
+    with results.json, the units of every column (see ``output_formats``).
     """
     system = System(scenario, resolve_fmu)
     try:
@@ -146,33 +150,39 @@ def run_single(
                 f"{'are' if len(missing) > 1 else 'is'} not connected and "
                 f"{'have' if len(missing) > 1 else 'has'} no start value (the FMU gets NaN)"
             )
-        check_metric_declarations(scenario, system.recorded_names)
-        recorder = Recorder(out_dir / "results.csv" if out_dir else None, system.recorded_names)
+        check_recorded(scenario, system.recorded_names)
+        streamed = out_dir / "results.csv" if out_dir and output_format == "csv" else None
+        recorder = Recorder(streamed, system.recorded_names)
     except BaseException:
         system.free()
         raise
     update, bar = _progress_bar(scenario, progress)
-    on_hang = _abandon(scenario, out_dir, recorder, system) if abandon_hung_steps else None
+    on_hang = (
+        _abandon(scenario, out_dir, recorder, system, output_format) if abandon_hung_steps else None
+    )
     try:
         result: RunResult = system.run(recorder, update, on_hang)
     finally:
         recorder.close()
         if bar is not None:
             bar.close()
-        system.free()
+        try:
+            if out_dir is not None:  # whatever ended the run: the rows recorded and their units
+                _write_outputs(out_dir, recorder, system, output_format)
+        finally:
+            system.free()
     data = recorder.arrays()
     summary = _summary(scenario, system, result, len(recorder.rows))
     metric_error = None
-    if result.status == "ok":
+    if result.status in ENDED_NORMALLY:
         try:
             metrics = compute_metrics(scenario.metrics, data)
             summary["metrics"] = metrics
-            criteria = criteria_for_case(scenario.criteria, None)  # a run outside any case
+            criteria = criteria_for_case(scenario.criteria, None)  # a case's were chosen
             summary["criteria"] = evaluate_criteria(criteria, metrics)
             summary["all_criteria_passed"] = all(c["passed"] for c in summary["criteria"])
-        except (MetricError, KeyError, TypeError, ValueError) as exc:
-            text = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
-            metric_error = ScenarioError(f"{scenario.where}: metrics/criteria: {text}")
+        except MetricError as exc:  # e.g. no samples in a metric's window
+            metric_error = ScenarioError(f"{scenario.where}: metrics/criteria: {exc}")
             summary["metrics_error"] = str(metric_error)
     if out_dir is not None:
         write_summary(out_dir / "summary.json", summary)
@@ -189,38 +199,39 @@ def run_scenario(
     progress: bool = False,
     figure: bool = True,
     abandon_hung_steps: bool = False,
+    output_format: str = "csv",
+    figure_formats: tuple[str, ...] = (),
 ) -> dict[str, Any]:
-    """Run a scenario, or each of its ``[[cases]]`` into ``out_dir/<case>/``; draw the figure."""
+    """Run a scenario, or each of its ``[[cases]]`` into ``out_dir/<case>/``; draw the figure
+    (``figure.png``, plus ``figure.svg`` / ``figure.pdf`` for each of ``figure_formats``)."""
     overrides = overrides or {}
     wall0 = time.perf_counter()
     if not scenario.cases:
-        sc = copy.deepcopy(scenario)
-        apply_overrides(sc, overrides)
-        summary, data = run_single(sc, out_dir, resolve_fmu, progress, abandon_hung_steps)
-        runs = [(sc.name, data)] if summary["status"] == "ok" or len(data["time"]) > 1 else []
+        sc = apply_overrides(scenario, overrides)
+        summary, data = run_single(
+            sc, out_dir, resolve_fmu, progress, abandon_hung_steps, output_format
+        )
+        ok = summary["status"] in ENDED_NORMALLY
+        runs = [(sc.name, data)] if ok or len(data["time"]) > 1 else []
     else:
         runs, cases = [], []
         for case in scenario.cases:
-            sc = copy.deepcopy(scenario)
-            apply_overrides(sc, case.set, where=f"case '{case.name}'")
-            apply_overrides(sc, overrides)
-            sc.name = f"{scenario.name}/{case.name}"
-            sc.criteria = [  # this case's criteria, as plain (case-independent) ones
-                {k: v for k, v in c.items() if k != "cases"}
-                for c in criteria_for_case(sc.criteria, case.name)
-            ]
+            sc = apply_overrides(scenario, case.set, where=f"case '{case.name}'")
+            sc = apply_overrides(sc, overrides).renamed(f"{scenario.name}/{case.name}")
+            sc = sc.model_copy(update={"criteria": criteria_for_case(sc.criteria, case.name)})
             case_summary, data = run_single(
-                sc, out_dir / case.name, resolve_fmu, progress, abandon_hung_steps
+                sc, out_dir / case.name, resolve_fmu, progress, abandon_hung_steps, output_format
             )
             case_summary["case"] = case.name
-            case_summary["label"] = case.label
-            case_summary["law"] = case.law
-            case_summary["note"] = case.note
+            case_summary["label"] = case.display
+            if case.law is not None:
+                case_summary["law"] = case.law
+                case_summary["note"] = case.note
             cases.append(case_summary)
-            runs.append((case.label, data))
+            runs.append((case.display, data))
             if case_summary["status"] == "interrupted":
                 break  # Ctrl-C ends the whole command, not one case
-        failed = [c for c in cases if c["status"] != "ok"]
+        failed = [c for c in cases if c["status"] not in ENDED_NORMALLY]
         summary = {
             "scenario": scenario.name,
             "file": scenario.where,
@@ -233,14 +244,15 @@ def run_scenario(
             "wall_time": time.perf_counter() - wall0,
         }
         write_summary(out_dir / "summary.json", summary)
-    if figure and scenario.plot.get("panels") and runs:
+    if figure and scenario.plot.panels and runs:
         try:
             from kneecosim.orchestration.plotting import plot_runs  # matplotlib: only when drawing
 
-            summary["figure"] = str(plot_runs(scenario.plot, runs, out_dir / "figure.png"))
+            png = plot_runs(scenario.plot.layout(), runs, out_dir / "figure.png", figure_formats)
+            summary["figure"] = str(png)
         except Exception as exc:  # noqa: BLE001 - a bad figure must not lose the results
             problem = f"{type(exc).__name__}: {exc}"
-            if summary["status"] == "ok":
+            if summary["status"] in ENDED_NORMALLY:
                 raise ScenarioError(f"{scenario.where}: [plot]: {problem}") from exc
             warn(f"{scenario.where}: no figure of the failed run ({type(exc).__name__}: {exc})")
         write_summary(out_dir / "summary.json", summary)

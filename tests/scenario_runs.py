@@ -14,7 +14,7 @@ SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 def run_named(name: str, resolve, **overrides: Any) -> tuple[dict, dict]:
     """Run scenarios/<name>.toml with start-value overrides; assert it completed."""
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
-    apply_overrides(scenario, overrides)
+    scenario = apply_overrides(scenario, overrides)
     summary, data = run_single(scenario, None, resolve)
     assert summary["status"] == "ok", summary["message"]
     return summary, data
@@ -32,12 +32,11 @@ def run_case(name: str, case: str, resolve, **overrides: Any) -> tuple[dict, dic
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
     chosen = [c for c in scenario.cases if c.name == case]
     assert chosen, f"{name}.toml has no case '{case}'"
-    apply_overrides(scenario, chosen[0].set)
-    apply_overrides(scenario, overrides)
-    scenario.criteria = [
-        {k: v for k, v in c.items() if k != "cases"}
-        for c in criteria_for_case(scenario.criteria, case)
-    ]
+    scenario = apply_overrides(scenario, chosen[0].set)
+    scenario = apply_overrides(scenario, overrides)
+    scenario = scenario.model_copy(
+        update={"cases": [], "criteria": criteria_for_case(scenario.criteria, case)}
+    )
     summary, data = run_single(scenario, None, resolve)
     assert summary["status"] == "ok", summary["message"]
     return summary, data

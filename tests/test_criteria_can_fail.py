@@ -33,13 +33,13 @@ def _criteria():
     for path in SCENARIOS:
         scenario = load_scenario(path)
         for i, crit in enumerate(scenario.criteria):
-            yield pytest.param(scenario, crit, id=f"{path.stem}[{i}]{crit['metric']}")
+            yield pytest.param(scenario, crit, id=f"{path.stem}[{i}]{crit.metric}")
 
 
 def _columns(metrics: list[dict]) -> set[str]:
     cols = set()
     for m in metrics:
-        cols.update(m[k] for k in ("signal", "reference") if k in m)
+        cols.update(m.columns)
     return cols
 
 
@@ -56,12 +56,12 @@ def _candidates(t: np.ndarray) -> list[np.ndarray]:
 def test_every_criterion_can_fail(scenario, crit):
     t = np.arange(0.0, scenario.stop_time + 1e-9, 0.01)
     specs = scenario.metrics
-    target = next(m for m in specs if m["name"] == crit["metric"])
+    target = next(m for m in specs if m.name == crit.metric)
     deps = [target]
-    if target["kind"] == "ratio":
-        deps = [m for m in specs if m["name"] in (target["numerator"], target["denominator"])]
+    if target.kind == "ratio":
+        deps = [m for m in specs if m.name in (target.numerator, target.denominator)]
     base = {c: np.sin(t) for c in _columns(specs)}
-    varied = sorted({m["signal"] for m in deps} | {m.get("reference", "") for m in deps} - {""})
+    varied = sorted(_columns(deps))
     for column in varied:
         for signal in _candidates(t):
             data = {"time": t, **base, column: signal}
@@ -71,18 +71,18 @@ def test_every_criterion_can_fail(scenario, crit):
                 continue
             if not evaluate_criteria([crit], values)[0]["passed"]:
                 return
-    pytest.fail(f"no recording makes '{crit.get('label', crit['metric'])}' fail")
+    pytest.fail(f"no recording makes '{crit.label or crit.metric}' fail")
 
 
 @pytest.mark.parametrize(("scenario", "crit"), list(_criteria()))
 def test_no_criterion_on_a_clipped_output(scenario, crit):
-    metric = next(m for m in scenario.metrics if m["name"] == crit["metric"])
-    if metric["kind"] not in BOUND_KINDS:
+    metric = next(m for m in scenario.metrics if m.name == crit.metric)
+    if metric.kind not in BOUND_KINDS:
         return
-    instance, variable = metric["signal"].split(".", 1)
+    instance, variable = metric.signal.split(".", 1)
     fmu = scenario.components[instance].fmu
     assert (fmu, variable) not in CLIPPED_OUTPUTS, (
-        f"{crit['metric']} bounds {fmu}.{variable}, which is clipped before output: use the "
+        f"{crit.metric} bounds {fmu}.{variable}, which is clipped before output: use the "
         "command before the limit or the time at the limit"
     )
 
@@ -101,19 +101,19 @@ def test_controller_cases_state_their_law(path):
     assert any(c.law == "paper" for c in scenario.cases), "the paper's law runs by default"
     for c in scenario.cases:
         if c.law != "paper":
-            assert len(c.note) > 40, f"case {c.name}: an {c.law} needs its reason and source"
+            assert len(c.note or "") > 40, f"case {c.name}: an {c.law} needs its reason and source"
         # the paper's law means the controller's defaults: no offset-free term switched on
         assert c.law != "paper" or not c.set.get("controller.offset_free", False), c.name
     names = {c.name for c in scenario.cases}
     for crit in scenario.criteria:
-        assert set(crit.get("cases", names)) <= names, crit
+        assert set(crit.cases or names) <= names, crit
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
 def test_no_internal_issue_numbers_in_sources(path):
     scenario = load_scenario(path)
-    texts = [str(c.get(k, "")) for c in scenario.criteria for k in ("source", "label")]
-    texts += [c.note for c in scenario.cases] + [c.label for c in scenario.cases]
+    texts = [str(getattr(c, k) or "") for c in scenario.criteria for k in ("source", "label")]
+    texts += [c.note or "" for c in scenario.cases] + [c.display for c in scenario.cases]
     for text in texts:
         assert not re.search(r"\bissues? \d", text, re.I), text
 

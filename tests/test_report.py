@@ -108,7 +108,7 @@ def test_every_criterion_has_a_value_and_a_mark(report):
     for run, scenario, case in runs:
         sc = load_scenario(REPO / "scenarios" / f"{scenario}.toml")
         for crit in criteria_for_case(sc.criteria, case):
-            assert f"{run}/{case}.{crit['metric']}" in criteria
+            assert f"{run}/{case}.{crit.metric}" in criteria
     # the cross-run comparisons and the benchmark targets
     for key in (
         "fes_step.pp_converges",

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import base64
-import copy
 import fnmatch
 import html
 import importlib.metadata
@@ -131,9 +130,11 @@ class Experiment:
     labels: dict[str, str] = field(default_factory=dict)  # legend labels, when not the runs'
 
 
-def _m(name: str, kind: str, signal: str, **spec: Any) -> dict[str, Any]:
+def _m(name: str, kind: str, signal: str, **spec: Any) -> Any:
     """A metric the report's comparisons need (a generic kind of orchestration.metrics)."""
-    return {"name": f"report_{name}", "kind": kind, "signal": signal, **spec}
+    from kneecosim.orchestration.metric_schema import Metric
+
+    return Metric(name=f"report_{name}", kind=kind, signal=signal, **spec)
 
 
 _PHI_ERR = {"reference": "reference.phi_ref", "scale": DEG}
@@ -418,14 +419,14 @@ def _fes_models(r: Results) -> tuple[list[Row], list[Check]]:
             "force of the two models",
             "Fig. 4(a): the simplified model fits the original well (no number)",
             None,
-            "MODELS.md 2: pulse-averaged force within about 5 %",
+            "docs/physics.md §2: pulse-averaged force within about 5 %",
             "fes_models.*force*",
         ),
         Row(
             "knee angle of the two models",
             "Fig. 4(b): fits well (no number)",
             None,
-            f"MODELS.md 2: a few degrees; largest difference over the whole 4 s run "
+            f"docs/physics.md §2: a few degrees; largest difference over the whole 4 s run "
             f"{fmt(m('max_angle_difference_deg'), 'deg')}",
             "fes_models.*angle*",
         ),
@@ -435,7 +436,7 @@ def _fes_models(r: Results) -> tuple[list[Row], list[Check]]:
             "contraction-relaxation cycle at the 25 Hz pulse rate (no number)",
             f"pulse ripple (median peak to peak per pulse period, 1-4 s): original "
             f"{fmt(ripple.get('full'), 'N')}, simplified {fmt(ripple.get('simplified'), 'N')}",
-            "the force minus its moving average over one pulse period; MODELS.md 2 expected "
+            "the force minus its moving average over one pulse period; docs/physics.md §2 expected "
             "40-70 N, parameters.py (DEMAR_STRONG_RIPPLE) explains the ~6 N of U_r = 1.33/s; "
             "no agreed bound",
         ),
@@ -912,7 +913,7 @@ LAMBDA_NOTE = (
     "1 + K2 |tau_h - tau_hd| = 11, giving about 42, not 160. The paper's curves need either "
     "other gains or units than the ones stated (e.g. a much smaller effective "
     "|tau_h - tau_hd|: the values it would need are in the table), which the paper does not "
-    "give (MODELS.md 5). We report the difference rather than bend the law to the plot. Our "
+    "give (docs/physics.md §5). We report the difference rather than bend the law to the plot. Our "
     "runs also differ in kind: our orthosis holds the error to a few degrees, so eq. (11)'s "
     "denominator wins and lambda falls during all three resistances, whereas the paper's "
     "error grew to 60 and 17 deg in the last two and its lambda rose."
@@ -1217,7 +1218,8 @@ def _run(spec: RunSpec, ctx: ReportContext, out: Path, figure: bool) -> RunResul
     t0 = time.perf_counter()
     scenario = load_scenario(ctx.scenarios / spec.scenario)
     if spec.cases is not None:
-        scenario.cases = [c for c in scenario.cases if c.name in spec.cases]
+        chosen = [c for c in scenario.cases if c.name in spec.cases]
+        scenario = scenario.model_copy(update={"cases": chosen})
     error = None
     try:
         summary = run_scenario(scenario, folder, ctx.resolve, dict(spec.overrides), figure=figure)
@@ -1242,8 +1244,7 @@ def _run(spec: RunSpec, ctx: ReportContext, out: Path, figure: bool) -> RunResul
                 folder=folder / case.name if case else folder,
             )
         )
-    shown = copy.deepcopy(scenario)  # as run: with the report's overrides, for the page
-    apply_overrides(shown, dict(spec.overrides))
+    shown = apply_overrides(scenario, dict(spec.overrides))  # as run, for the page
     result = RunResult(spec, shown, summary, wall, cases, error)
     if spec.metrics:
         for c in cases:
@@ -1261,19 +1262,19 @@ def scenario_checks(result: RunResult) -> list[Check]:
         where = c.label
         by_metric = {crit["metric"]: crit for crit in c.criteria}
         for spec in sc_criteria:
-            metric = spec["metric"]
-            if "cases" in spec and c.name not in spec["cases"]:
+            metric = spec.metric
+            if spec.cases is not None and c.name not in spec.cases:
                 continue  # a criterion of other cases
             if result.spec.agreed is not None and metric not in result.spec.agreed:
                 continue
             got = by_metric.get(metric)
-            lo, hi = spec.get("min"), spec.get("max")
+            lo, hi = spec.min, spec.max
             bound = " and ".join(
                 ([f">= {fmt(lo)}"] if lo is not None else [])
                 + ([f"<= {fmt(hi)}"] if hi is not None else [])
             )
-            label = spec.get("label", metric)
-            source = spec.get("source", "")
+            label = spec.label or metric
+            source = spec.source or ""
             if got is None:
                 why = result.error or f"{c.status}: {c.message}"
                 out.append(
@@ -1315,13 +1316,14 @@ def run_report(
     from kneecosim.orchestration.cli import fmu_resolver
     from kneecosim.orchestration.plotting import plot_runs
     from kneecosim.orchestration.scenario import load_scenario
+    from kneecosim.resources import scenarios_dir
 
     t_start = time.perf_counter()
     started = datetime.now(timezone.utc)
     load_at_start = os.getloadavg()
     experiments = select(only)
     ctx = ReportContext(
-        Results(), fmu_resolver(build_dir), Path(scenarios or REPO / "scenarios"), bench_repeat
+        Results(), fmu_resolver(build_dir), Path(scenarios or scenarios_dir()), bench_repeat
     )
     out.mkdir(parents=True, exist_ok=True)
     (out / "figures").mkdir(exist_ok=True)
@@ -1435,7 +1437,7 @@ def _figure(exp: Experiment, results: Results, out: Path, plot_runs) -> tuple[Pa
             runs.append((exp.labels.get(name, RUNS[name].label), data))
     if not runs:
         return None, "no figure: the runs failed"
-    layout = copy.deepcopy(results.runs[exp.figure[0]].scenario.plot)
+    layout = results.runs[exp.figure[0]].scenario.plot.layout()
     layout["title"] = exp.title
     target = plot_runs(layout, runs, out / "figures" / f"{exp.key}.png")
     note = "" if len(runs) == len(exp.figure) else "some runs failed and are not drawn"
@@ -1516,7 +1518,7 @@ def parameter_tables() -> list[tuple[str, list[str], list[list[str]]]]:
         ("Stimulation and recruitment", P.DEFAULT_STIMULATION),
         ("MPC ([FES] eqs. 19-20)", P.DEFAULT_MPC),
         ("Pole placement ([FES] eqs. 16-18)", P.DEFAULT_POLE_PLACEMENT),
-        ("Observer (EKF, MODELS.md 3)", P.DEFAULT_OBSERVER),
+        ("Observer (EKF, docs/physics.md §3)", P.DEFAULT_OBSERVER),
         ("EMG processing ([AAN] section III)", P.DEFAULT_EMG_FILTER),
         ("AAN gains ([AAN] eqs. 10-11, section IV)", P.DEFAULT_AAN_GAINS),
     ):
@@ -1998,7 +2000,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--scenarios",
         type=Path,
         default=None,
-        help="folder of the scenario files (default: the repository's scenarios/)",
+        help="folder of the scenario files (default: the scenarios shipped with kneecosim)",
     )
     p.add_argument(
         "--bench-repeat",
