@@ -133,7 +133,12 @@ def model_table(model: type[BaseModel], title: str) -> list[str]:
 
 def _kinds() -> list[str]:
     lines = ["### Metric kinds", "", "| kind | needs | also takes |", "|---|---|---|"]
-    words = {"ref": "`reference` or `target`", "band": "`band`", "bound": "`lower` or `upper`"}
+    words = {
+        "ref": "`reference` or `target`",
+        "band": "`band`",
+        "bound": "`lower` or `upper`",
+        "period": "`period`",
+    }
     for kind, (required, allowed) in KIND_KEYS.items():
         needs = ", ".join(["`signal`"] + [words[r] for r in sorted(required)])
         lines.append(f"| `{kind}` | {needs} | {', '.join(f'`{a}`' for a in sorted(allowed))} |")

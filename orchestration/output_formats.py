@@ -201,7 +201,7 @@ def write_mat(path: Path, data: dict[str, np.ndarray], columns: Sequence[Column]
     content["kneecosim_data"] = (
         np.column_stack(matrix) if matrix and rows else np.zeros((0, len(columns)))
     )
-    savemat(path, content, oned_as="column", do_compression=True, long_field_names=True)
+    savemat(str(path), content, oned_as="column", do_compression=True, long_field_names=True)
     return path
 
 
@@ -228,6 +228,7 @@ def write_outputs(
     output_format: str = "csv",
 ) -> list[Path]:
     """At the end of a run: the data file (unless CSV, streamed already) and ``results.json``."""
+    out_dir.mkdir(parents=True, exist_ok=True)  # a case's folder, when nothing streamed into it
     written = []
     if output_format == "mat":
         written.append(write_mat(out_dir / FORMATS["mat"], data, columns))

@@ -44,6 +44,7 @@ def runs(tmp_path_factory, resolve) -> dict[str, Path]:
             "--out", str(out[fmt]), *extra,
         )  # fmt: skip
         assert code == 0, err
+        out[fmt] = out[fmt] / "mpc"  # fes_step's paper-law MPC case (its figure: one level up)
     return out
 
 
@@ -93,10 +94,11 @@ def test_parquet_file_has_the_csv_columns_values_and_units(runs):
 
 
 def test_figures_png_plus_svg_and_pdf(runs):
-    assert (runs["csv"] / "figure.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert b"<svg" in (runs["csv"] / "figure.svg").read_bytes()[:1000]
-    assert (runs["csv"] / "figure.pdf").read_bytes()[:5] == b"%PDF-"
-    assert not (runs["mat"] / "figure.svg").exists()  # only when asked
+    figures = runs["csv"].parent
+    assert (figures / "figure.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert b"<svg" in (figures / "figure.svg").read_bytes()[:1000]
+    assert (figures / "figure.pdf").read_bytes()[:5] == b"%PDF-"
+    assert not (runs["mat"].parent / "figure.svg").exists()  # only when asked
 
 
 def test_bad_format_is_refused_with_exit_2(tmp_path):

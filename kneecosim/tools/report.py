@@ -728,23 +728,28 @@ def _fes_tracking(r: Results) -> tuple[list[Row], list[Check]]:
 
 
 def _aan_passive(r: Results) -> tuple[list[Row], list[Check]]:
-    m = _ours(r, "aan_passive")
-    rows = [
-        Row(
-            "tracking, passive wearer",
-            "RMS error 0.7 deg",
-            f"{fmt(m('rms_error_deg'), 'deg')} (after the first 2 s)",
-            "chosen bound: 1.0 deg",
-            "aan_passive.rms*",
-        ),
-        Row(
-            "orthosis torque, passive wearer",
-            "up to 32 N m",
-            f"up to {fmt(m('peak_tau_e'), 'N m')} (after the first 2 s)",
-            "same Table I knee; the paper's subject is a person, ours a model (gravity, "
-            "passive muscles), so no agreed bound",
-        ),
-    ]
+    rows = []
+    result = r.runs.get("aan_passive")
+    for c in result.cases if result is not None else []:
+        m = _ours(r, "aan_passive", c.name)
+        rows += [
+            Row(
+                f"tracking, passive wearer ({c.label})",
+                "RMS error 0.7 deg",
+                f"{fmt(m('rms_error_deg'), 'deg')} (after the first 2 s)",
+                "criterion on the realistic case: 0.35-1.4 deg. The loop is stiff: a torque "
+                "error d gives e ~ d / ((B + Kd) lambda0) = d / 880 rad, so 1 N m of friction "
+                "moves it by 0.07 deg; 0.7 deg needs ~10 N m of unmodelled torque",
+                f"aan_passive/{c.name}.rms*",
+            ),
+            Row(
+                f"orthosis torque, passive wearer ({c.label})",
+                "up to 32 N m",
+                f"up to {fmt(m('peak_tau_e'), 'N m')} (after the first 2 s)",
+                "same Table I knee; the paper's subject is a person, ours a model (gravity, "
+                "passive muscles, and with realism the drive's friction), so no agreed bound",
+            ),
+        ]
     return rows, []
 
 
@@ -901,6 +906,23 @@ def _aan_resist(r: Results) -> tuple[list[Row], list[Check]]:
             "aan_resist.lambda_after*",
         ),
     ]
+    for c in result.cases if result is not None else []:  # realism and the lambda hypothesis
+        case = next((k for k in result.scenario.cases if k.name == c.name), None)
+        mm = c.metrics
+        rows.append(
+            Row(
+                f"case {c.label} [{case.law if case else 'law not stated'}]",
+                "errors 17-60 deg in the last two resistances; lambda 50 / 13 / 160 / 100",
+                "max error "
+                + " / ".join(fmt(mm.get(f"max_error_deg_{i}"), "deg") for i in (1, 2, 3))
+                + "; min lambda "
+                + " / ".join(fmt(mm.get(f"min_lambda_{i}")) for i in (1, 2, 3))
+                + f"; lambda after the first {fmt(mm.get('lambda_after_1'))}",
+                (case.note if case is not None and case.note else "")
+                or "realistic: encoder, friction, delay, EMG noise and drift; ideal: none",
+                f"aan_resist/{c.name}.*",
+            )
+        )
     return rows, checks
 
 
