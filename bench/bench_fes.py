@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kneecosim.orchestration.cli import fmu_resolver
+from kneecosim.app.resolve import fmu_resolver
 from kneecosim.tools.measure import (
     MEASURE_SOLVE_TIME,
     master_overhead,

@@ -12,6 +12,7 @@ import importlib
 import math
 import shutil
 import sys
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -228,6 +229,10 @@ def _balance_pythonfmu_refcount(unzipdir: str) -> None:
     _PYTHONFMU_KEEPALIVE.append(module.__dict__)
 
 
+#: Live slaves by instance name (weak), for routing messages of a shared logger.
+_SLAVES_BY_NAME: dict[str, weakref.ref] = {}
+
+
 class Slave:
     """One instantiated co-simulation FMU with fast, status-checked access."""
 
@@ -235,6 +240,7 @@ class Slave:
         self.fmu = fmu
         self.name = instance_name
         self.messages: list[str] = []
+        _SLAVES_BY_NAME[instance_name] = weakref.ref(self)
         self.worst_status = FMI_OK  # worst status an FMI call returned (decides how to free)
         unzipdir = fmu.unzip()
         _balance_pythonfmu_refcount(unzipdir)
@@ -269,7 +275,7 @@ class Slave:
                 from fmpy.logging import addLoggerProxy
 
                 addLoggerProxy(ctypes.byref(callbacks))
-            except Exception:  # noqa: BLE001 - unformatted messages are still messages
+            except ImportError:  # deliberate: unformatted messages are still messages
                 pass
             self._callbacks = callbacks
             # loggingOn: without it pythonfmu forwards no message at all, not even the Fatal one.
@@ -299,7 +305,16 @@ class Slave:
             del self.messages[: MAX_MESSAGES // 2]
 
     def _fmi2_logger(self, component, instance, status, category, message) -> None:
-        self._log(status, message)
+        # pythonfmu FMUs in one process share one logger (the last instance's callbacks): the
+        # message goes to the instance it names, so that a failure shows its own messages
+        name = instance.decode("utf-8", "replace") if isinstance(instance, bytes) else None
+        target = self
+        if name and name != self.name:
+            ref = _SLAVES_BY_NAME.get(name)
+            found = ref() if ref is not None else None
+            if found is not None:
+                target = found
+        target._log(status, message)
 
     def _fmi3_logger(self, env, status, category, message) -> None:
         self._log(status, message)
@@ -357,15 +372,14 @@ class Slave:
         self._freed = True
         if self.worst_status >= FMI_FATAL:
             return
+        from fmpy.fmi1 import FMICallException
+
         try:
             if self.worst_status < FMI_ERROR:
                 self._slave.terminate()
-        except Exception:  # noqa: BLE001 - freeing must go on whatever the FMU says
+        except FMICallException:  # deliberate: freeing goes on whatever status the FMU gives
             pass
-        try:
-            self._slave.freeInstance()
-        except Exception:  # noqa: BLE001
-            pass
+        self._slave.freeInstance()  # returns nothing: no status to check
 
     # -- values ----------------------------------------------------------------------------
     def real_buffer(self, vrs: list[int]) -> RealBuffer:

@@ -28,14 +28,14 @@ ENDED_NORMALLY = ("ok", "terminated")
 def _progress_bar(scenario: Scenario, enabled: bool) -> tuple[Callable[[float], None] | None, Any]:
     if not enabled:
         return None, None
-    from tqdm import tqdm
+    from tqdm.auto import tqdm  # a widget in a notebook, text in a terminal
 
     total = scenario.stop_time - scenario.start_time
     bar = tqdm(
         total=round(total, 6),
         unit="sim s",
         desc=scenario.name,
-        leave=False,
+        leave=True,  # the finished bar stays: how long the run took
         bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s "
         "[{elapsed}<{remaining}]",
         file=sys.stderr,
@@ -197,9 +197,8 @@ def run_single(
             summary["metrics"] = metrics
             summary["criteria"] = evaluate_criteria(scenario.criteria, metrics)
             summary["all_criteria_passed"] = all(c["passed"] for c in summary["criteria"])
-        except (MetricError, KeyError, TypeError, ValueError) as exc:
-            text = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
-            metric_error = ScenarioError(f"{scenario.where}: metrics/criteria: {text}")
+        except MetricError as exc:  # a declaration the data cannot meet; anything else is a bug
+            metric_error = ScenarioError(f"{scenario.where}: metrics/criteria: {exc}")
             summary["metrics_error"] = str(metric_error)
     if out_dir is not None:
         write_summary(out_dir / "summary.json", summary)
@@ -261,15 +260,17 @@ def run_scenario(
         }
         write_summary(out_dir / "summary.json", summary)
     if figure and scenario.plot.get("panels") and runs:
-        try:
-            from kneecosim.orchestration.plotting import plot_runs  # matplotlib: only when drawing
+        from kneecosim.orchestration.plotting import plot_runs  # matplotlib: only when drawing
 
-            png = plot_runs(scenario.plot, runs, out_dir / "figure.png", figure_formats)
-            summary["figure"] = str(png)
-        except Exception as exc:  # noqa: BLE001 - a bad figure must not lose the results
-            problem = f"{type(exc).__name__}: {exc}"
-            if summary["status"] in ENDED_NORMALLY:
-                raise ScenarioError(f"{scenario.where}: [plot]: {problem}") from exc
-            warn(f"{scenario.where}: no figure of the failed run ({type(exc).__name__}: {exc})")
+        if summary["status"] in ENDED_NORMALLY:  # the results are written: a failure is a bug
+            summary["figure"] = str(
+                plot_runs(scenario.plot, runs, out_dir / "figure.png", figure_formats)
+            )
+        else:
+            try:
+                png = plot_runs(scenario.plot, runs, out_dir / "figure.png", figure_formats)
+                summary["figure"] = str(png)
+            except Exception as exc:  # noqa: BLE001 - fault boundary: a failed run's rows
+                warn(f"{scenario.where}: no figure of the failed run ({type(exc).__name__}: {exc})")
         write_summary(out_dir / "summary.json", summary)
     return summary

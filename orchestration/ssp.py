@@ -18,7 +18,6 @@ folder removed when the process ends.
 
 from __future__ import annotations
 
-import argparse
 import atexit
 import hashlib
 import json
@@ -425,41 +424,3 @@ def load_ssp(path: str | Path) -> Scenario:
     data = scenario_data_from_ssd(folder / SSD_NAME, str(path))
     scenario = scenario_from_dict(data, path)
     return scenario
-
-
-# -- command line --------------------------------------------------------------------------------
-def _cmd_export(args: argparse.Namespace) -> int:
-    from kneecosim.orchestration.cli import apply_stop_time, fmu_resolver, load_any, parse_overrides
-    from kneecosim.orchestration.scenario import apply_overrides
-
-    scenario = load_any(Path(args.scenario))
-    apply_stop_time(scenario, args.stop_time)
-    if args.algorithm:
-        scenario.algorithm = args.algorithm
-    apply_overrides(scenario, parse_overrides(args.set or []))
-    out = Path(args.out) if args.out else Path(args.scenario).with_suffix(".ssp")
-    export_ssp(scenario, out, fmu_resolver(args.build_dir))
-    print(out)
-    return 0
-
-
-def register(subparsers: Any) -> None:
-    from kneecosim.orchestration.cli import add_override_arguments
-
-    p = subparsers.add_parser(
-        "export-ssp",
-        help="write a scenario as an SSP 1.0 package (SystemStructure.ssd + FMUs)",
-        description="Write SCENARIO as an SSP 1.0 package that libcosim and other SSP tools run; "
-        "`kneecosim run X.ssp` runs it again.",
-    )
-    p.add_argument("scenario", help="scenario file (.toml or .ssp)")
-    p.add_argument("--out", help="the .ssp to write (default: SCENARIO with .ssp)")
-    add_override_arguments(p)
-    p.add_argument(
-        "--algorithm",
-        choices=("gauss-seidel", "jacobi"),
-        default=None,
-        help="coupling to record in the package (default: the scenario's)",
-    )
-    p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")
-    p.set_defaults(func=_cmd_export)

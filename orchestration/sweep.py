@@ -61,7 +61,6 @@ as failed with its reason and the sweep goes on; a run lost with its worker is r
 
 from __future__ import annotations
 
-import argparse
 import copy
 import csv
 import datetime as _dt
@@ -77,6 +76,7 @@ import sys
 import time
 import uuid
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -84,6 +84,7 @@ from typing import Any
 import numpy as np
 import tomllib
 
+from kneecosim.errors import UsageError
 from kneecosim.orchestration.scenario import (
     Scenario,
     ScenarioError,
@@ -519,16 +520,13 @@ def _sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def prepare_fmus(base: Scenario, out: Path, build_dir: Path | None) -> dict[str, str]:
+def prepare_fmus(base: Scenario, out: Path, resolve: Callable[[str], Path]) -> dict[str, str]:
     """Build (if stale) every FMU named by the base scenario and keep a copy in ``out/fmus``.
 
     Returns component -> absolute FMU path. The runs use the copies, so a rebuild elsewhere
     during the sweep cannot mix FMU versions, and a resumed sweep keeps the copies it started
     with (with a warning if the current build differs). FMUs given as paths are used in place.
     """
-    from kneecosim.orchestration.cli import fmu_resolver
-
-    resolve = fmu_resolver(build_dir)
     snapshot = out / "fmus"
     paths: dict[str, str] = {}
     built: dict[str, Path] = {}
@@ -683,8 +681,6 @@ def _sees(folder: str) -> bool:
 
 def _connect(client_class: Any, scheduler: str, runs_dir: Path) -> Any:
     """A client of an existing cluster whose workers share the output folder's filesystem."""
-    from kneecosim.orchestration.cli import UsageError
-
     try:
         client = client_class(scheduler, timeout=20)
     except (OSError, ValueError, TypeError) as exc:
@@ -774,14 +770,18 @@ def _dispatch(
 
 def run_sweep(
     sweep_file: str | Path,
+    resolve_fmu: Callable[[str], Path],
     out: str | Path | None = None,
     scheduler: str | None = None,
     workers: int | None = None,
-    build_dir: Path | None = None,
     progress: bool = False,
     figure: bool = True,
 ) -> SweepReport:
-    """Run (or resume) a sweep into ``out``; see the module docstring for the files written."""
+    """Run (or resume) a sweep into ``out``; see the module docstring for the files written.
+
+    ``resolve_fmu`` turns an FMU name of the base scenario into a file (the app layer's
+    resolver builds kneecosim FMUs; see :func:`kneecosim.sweep`).
+    """
     spec = load_sweep(sweep_file)
     base = load_scenario(spec.base)
     base.path = spec.base
@@ -802,7 +802,7 @@ def run_sweep(
     for stale in runs_dir.glob(".*.tmp-*"):  # left by an interrupted sweep
         shutil.rmtree(stale, ignore_errors=True)
 
-    paths = prepare_fmus(base, out, build_dir)
+    paths = prepare_fmus(base, out, resolve_fmu)
     for name, path in paths.items():
         base.components[name].fmu = path
     variables = _fmu_variables(paths)
@@ -1084,52 +1084,6 @@ def plot_sweep(
     plt.close(fig)
     os.replace(tmp, path)
     return path
-
-
-# -- command line --------------------------------------------------------------------------------
-def _cmd_sweep(args: argparse.Namespace) -> int:
-    from kneecosim.orchestration.cli import UsageError
-
-    if args.workers is not None and args.workers < 0:
-        raise UsageError("--workers must be 0 (no Dask: one run after another) or more")
-    report = run_sweep(
-        args.sweep,
-        args.out,
-        scheduler=args.scheduler,
-        workers=args.workers,
-        build_dir=args.build_dir,
-        progress=not args.quiet,
-    )
-    print(
-        f"{report.name}: {report.runs} runs, {report.ok} ok, {report.failed} failed, "
-        f"{report.pending} not finished ({report.skipped} kept from before); "
-        f"results in {report.out}"
-    )
-    return 0 if report.pending == 0 and not report.interrupted else 1
-
-
-def register(subparsers: Any) -> None:
-    p = subparsers.add_parser(
-        "sweep",
-        help="run many co-simulations of a scenario with varied parameters (Dask)",
-        description="Run a sweep file's cases in parallel: a local Dask cluster using all cores, "
-        "or an existing one (--scheduler). Started again with the same --out, finished runs are "
-        "kept. Exit status 0 when every run finished (some may have failed: see runs.csv).",
-    )
-    p.add_argument("sweep", help="sweep file (.toml), e.g. sweeps/fes_patients.toml")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default runs/<name>)")
-    p.add_argument(
-        "--scheduler", default=None, metavar="ADDRESS", help="address of a running Dask scheduler"
-    )
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=None,
-        help="local worker processes (default: all cores; 0: no Dask, one run after another)",
-    )
-    p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_sweep)
 
 
 if __name__ == "__main__":  # one case in a fresh interpreter (isolation = "process")

@@ -22,6 +22,6 @@ def fmu_dir() -> Path:
 @pytest.fixture(scope="session")
 def resolve(fmu_dir):
     """The CLI's FMU resolver: a kneecosim FMU name -> a built, up-to-date .fmu."""
-    from kneecosim.orchestration.cli import fmu_resolver
+    from kneecosim.app.resolve import fmu_resolver
 
     return fmu_resolver(fmu_dir)

@@ -21,9 +21,9 @@ import pytest
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
+from kneecosim.cli import main
 from kneecosim.fmus.build import build_fmu
 from kneecosim.fmus.native_fmu import build_c_fmu, find_compiler
-from kneecosim.orchestration.cli import main
 from kneecosim.orchestration.graph import AlgebraicLoopWarning
 from kneecosim.orchestration.master import System
 from kneecosim.orchestration.runner import run_single

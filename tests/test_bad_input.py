@@ -1,6 +1,6 @@
 """Bad scenario input (issue 4 part 1): one line on stderr, exit status 2, never a traceback.
 
-Every case goes end to end through the CLI (``kneecosim.orchestration.cli.main``) on a scenario
+Every case goes end to end through the CLI (``kneecosim.cli.main``) on a scenario
 of two RelProbe FMUs (ports of every type, with units and bounds; built by test_faults). The
 line must name the file (and line, for TOML syntax), the instance and variable, and what is
 wrong. :data:`BAD_INPUTS` is also what ``bench/reliability_table.py`` writes to

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import tomllib
 
-from kneecosim.orchestration import cli
+from kneecosim import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 

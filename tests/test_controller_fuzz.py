@@ -21,7 +21,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from kneecosim.orchestration.cli import fmu_resolver
+from kneecosim.app.resolve import fmu_resolver
 from kneecosim.orchestration.fmi import FmiError, FmuFile, Slave
 
 #: Examples per controller configuration (CI default: 1500, i.e. 4500 in all).

@@ -26,7 +26,7 @@ from typing import Any
 
 import pytest
 
-from kneecosim.orchestration import cli
+from kneecosim import cli
 
 # -- fault-injection FMUs -----------------------------------------------------------------------
 # Module names are distinctive: pythonfmu FMUs share this interpreter's sys.modules.
@@ -377,7 +377,7 @@ def build_test_fmus(dest: Path) -> dict[str, Path]:
 CLI = [
     sys.executable,
     "-c",
-    "import sys; from kneecosim.orchestration.cli import main; sys.exit(main())",
+    "import sys; from kneecosim.cli import main; sys.exit(main())",
 ]
 
 
@@ -637,8 +637,12 @@ def test_fault_stops_the_run_cleanly(
     for text in fault.message:
         assert text in summary["message"], summary["message"]
     assert "Traceback" not in outcome.stderr
-    assert len(outcome.stderr.strip().splitlines()) == 1  # the one failure line
-    assert summary["message"] in outcome.stderr
+    first, *logged = outcome.stderr.strip().splitlines()  # the one failure line, then the
+    assert summary["message"] in first  # failing instance's own log lines (issue 12)
+    if logged:
+        assert logged[0] == f"  bad logged (last {len(summary['fmu_log'])}):"
+        shown = [" ".join(m.split()) for m in summary["fmu_log"]]  # one line each
+        assert [line.strip() for line in logged[1:]] == shown
     if fault.failed_time is not None:
         assert summary["failed_time"] == pytest.approx(fault.failed_time, abs=1e-9)
     # results.csv: whole rows, the grid up to the failing step, nothing after it

@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 from fmi_types_fmus import TYPES2, TYPES3, build_types_fmus
 
+from kneecosim.cli import main
 from kneecosim.fmus.native_fmu import find_compiler
-from kneecosim.orchestration.cli import main
 from kneecosim.orchestration.recorder import read_results
 from kneecosim.orchestration.runner import run_single
 from kneecosim.orchestration.scenario import scenario_from_dict

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from kneecosim.orchestration.cli import main
+from kneecosim.cli import main
 
 OSIM = (
     Path(__file__).resolve().parents[2]

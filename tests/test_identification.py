@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import tomllib
 
+from kneecosim.cli import main
 from kneecosim.models import hill
 from kneecosim.models import identification as ident
 from kneecosim.models.aan import AanController
@@ -28,7 +29,6 @@ from kneecosim.models.parameters import (
     KneeParams,
 )
 from kneecosim.models.wearer import AAN_EMG_CHANNELS, SimulatedWearer, contribute, resist
-from kneecosim.orchestration.cli import main
 from kneecosim.orchestration.runner import run_single
 from kneecosim.orchestration.scenario import scenario_from_dict
 

@@ -258,7 +258,7 @@ def test_fmi3_state_save_and_restore_through_the_master_layer(pd3):
 
 # -- kneecosim doctor ----------------------------------------------------------------------------
 def test_doctor_prints_settings_that_work(capsys):
-    from kneecosim.orchestration.cli import main
+    from kneecosim.cli import main
     from kneecosim.orchestration.doctor import runtime_settings
 
     assert main(["doctor", "--no-host"]) == 0

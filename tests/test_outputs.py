@@ -14,7 +14,7 @@ import pytest
 import scipy.io
 from fmpy import read_model_description
 
-from kneecosim.orchestration import cli
+from kneecosim import cli
 from kneecosim.orchestration.output_formats import matlab_names
 from kneecosim.orchestration.plotting import draw_runs
 from kneecosim.orchestration.recorder import read_results

@@ -19,7 +19,7 @@ import matplotlib.image
 import numpy as np
 import pytest
 
-from kneecosim.orchestration.cli import main
+from kneecosim.cli import main
 from kneecosim.orchestration.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parent.parent

@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 from fmpy.ssp.ssd import read_ssd
 
+from kneecosim.cli import main
 from kneecosim.fmus.build import PACKAGE_ROOT, build_fmu
-from kneecosim.orchestration.cli import main
 from kneecosim.orchestration.runner import run_single
 from kneecosim.orchestration.scenario import ScenarioError, load_scenario
 from kneecosim.orchestration.ssp import export_ssp, load_ssp

@@ -17,17 +17,17 @@ import numpy as np
 import pytest
 from dask.distributed import LocalCluster
 
+from kneecosim.api import sweep as run_sweep
+from kneecosim.app.commands import register_sweep
 from kneecosim.fmus.build import build_fmu
 from kneecosim.models.parameters import (
     FES_HEALTHY,
     FES_HEALTHY_RELATIVE_SD,
     FES_PARAMETER_SPREAD,
 )
-from kneecosim.orchestration import sweep as sweep_module
-from kneecosim.orchestration.cli import COMMAND_MODULES
 from kneecosim.orchestration.recorder import read_results
 from kneecosim.orchestration.scenario import ScenarioError
-from kneecosim.orchestration.sweep import expand_cases, load_sweep, run_sweep
+from kneecosim.orchestration.sweep import expand_cases, load_sweep
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -329,9 +329,8 @@ values = [0.1682, -1.0, 0.0001, 0.2]   # -1: below the FMU's minimum; 1e-4: RK4 
 """
     spec = write_sweep(tmp_path, knee_fmu, body=body)
     out = tmp_path / "out"
-    assert "sweep" in COMMAND_MODULES
     parser = argparse.ArgumentParser()
-    sweep_module.register(parser.add_subparsers())
+    register_sweep(parser.add_subparsers())
     args = parser.parse_args(
         ["sweep", str(spec), "--out", str(out), "--scheduler", cluster.scheduler_address, "--quiet"]
     )

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from kneecosim.cli import main
 from kneecosim.models.uci_emg import UciFormatError, angle_is_held, knee_angle, read_uci
-from kneecosim.orchestration.cli import main
 
 UCI = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "uci_lower_limb"
 SEATED = UCI / "5Nsen.txt"

@@ -248,7 +248,8 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
-    from kneecosim.orchestration.cli import UsageError, fmu_resolver
+    from kneecosim.app.resolve import fmu_resolver
+    from kneecosim.errors import UsageError
 
     try:
         kind, what = classify(args.target)

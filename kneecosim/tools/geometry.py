@@ -16,7 +16,7 @@ class GeometryError(ValueError):
 
 
 def _cmd_geometry(args: argparse.Namespace) -> int:
-    from kneecosim.orchestration.cli import UsageError
+    from kneecosim.errors import UsageError
 
     path = Path(args.osim)
     if not path.exists():

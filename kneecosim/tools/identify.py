@@ -710,7 +710,7 @@ def plot_emg_torque(res, rec, path: Path, fit_half: str) -> Path:
 # ------------------------------------------------------------------ registration
 def _wrap(func):
     def run(args: argparse.Namespace) -> int:
-        from kneecosim.orchestration.cli import UsageError
+        from kneecosim.errors import UsageError
 
         try:
             return func(args)

@@ -1261,7 +1261,7 @@ def run_report(
     log: Callable[[str], None] = lambda s: None,
 ) -> dict[str, Any]:
     """Run the selected experiments (all by default), write ``out/index.html``; return a summary."""
-    from kneecosim.orchestration.cli import fmu_resolver
+    from kneecosim.app.resolve import fmu_resolver
     from kneecosim.orchestration.plotting import plot_runs
     from kneecosim.orchestration.scenario import load_scenario
     from kneecosim.resources import scenarios_dir
@@ -1906,7 +1906,8 @@ def render(
 # Command
 # --------------------------------------------------------------------------------------
 def _cmd_report(args: argparse.Namespace) -> int:
-    from kneecosim.orchestration.cli import UsageError, make_output_folder
+    from kneecosim.app.options import make_output_folder
+    from kneecosim.errors import UsageError
 
     only = [k.strip() for k in args.only.split(",") if k.strip()] if args.only else None
     try:

@@ -1,0 +1,276 @@
+"""The core sub-commands: ``build``, ``run``, ``export-ssp`` and ``sweep`` (parser and action).
+
+Each ``register_*`` adds its sub-parser; each action returns the exit status. Bad input raises
+:class:`~kneecosim.errors.UsageError` (exit 2); the command line maps everything else.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from kneecosim.app.options import (
+    ALGORITHMS,
+    RunOptions,
+    load_any,
+    load_params_file,
+    make_output_folder,
+    parse_overrides,
+    with_run_options,
+)
+from kneecosim.app.progress import build_progress
+from kneecosim.app.resolve import fmu_resolver, known_fmus
+from kneecosim.errors import EXIT_FAILED, EXIT_OK, UsageError
+from kneecosim.orchestration.scenario import apply_overrides
+
+#: Run statuses that are no failure (see kneecosim.orchestration.runner.ENDED_NORMALLY).
+ENDED_NORMALLY = ("ok", "terminated")
+
+
+# -- build ---------------------------------------------------------------------------------------
+def _cmd_build(args: argparse.Namespace) -> int:
+    from kneecosim.fmus.build import build_all
+    from kneecosim.fmus.native_fmu import NativeBuildError
+
+    known = known_fmus()
+    names = args.names or known
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise UsageError(f"unknown FMU(s) {', '.join(unknown)} (known: {', '.join(known)})")
+    with build_progress(len(names), enabled=not args.quiet and sys.stderr.isatty()) as step:
+        for name in names:
+            step(name)
+            try:
+                print(build_all([name], args.build_dir, args.force)[0], flush=True)
+            except NativeBuildError as exc:  # deliberate: the others still build
+                if len(names) == 1:
+                    raise
+                print(f"kneecosim: warning: {name} not built: {exc}", file=sys.stderr)
+    return EXIT_OK
+
+
+def register_build(sub: Any) -> None:
+    p = sub.add_parser("build", help="build the kneecosim FMUs (only those out of date)")
+    p.add_argument("names", nargs="*", help="FMU names (default: all)")
+    p.add_argument("--build-dir", type=Path, default=None, help="where to put the .fmu files")
+    p.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_build)
+
+
+# -- run -----------------------------------------------------------------------------------------
+def add_override_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--set INSTANCE.VARIABLE=VALUE`` (repeatable) and ``--stop-time T``."""
+    parser.add_argument(
+        "--set",
+        action="append",
+        metavar="INSTANCE.VARIABLE=VALUE",
+        help="override a start value (repeatable)",
+    )
+    parser.add_argument("--stop-time", type=float, default=None, help="simulated stop time, s")
+
+
+def add_run_options(parser: argparse.ArgumentParser) -> None:
+    """fmpy-style options (see :class:`~kneecosim.app.options.RunOptions`)."""
+    parser.add_argument("--start-time", type=float, default=None, help="simulated start time, s")
+    parser.add_argument("--step-size", type=float, default=None, help="base step, s")
+    parser.add_argument(
+        "--step",
+        action="append",
+        metavar="INSTANCE=H",
+        help="communication step of one instance, s (a multiple of the base step; repeatable)",
+    )
+    parser.add_argument("--algorithm", choices=ALGORITHMS, default=None, help="co-simulation")
+    parser.add_argument(
+        "--output-interval", type=float, default=None, help="time between recorded rows, s"
+    )
+    parser.add_argument(
+        "--output-variables",
+        action="append",
+        metavar="INST.VAR[,INST.VAR...]",
+        help="record only these variables (comma-separated or repeated)",
+    )
+    parser.add_argument(
+        "--fmu",
+        action="append",
+        metavar="INSTANCE=PATH",
+        help="swap an instance's FMU for another FMU file (or kneecosim FMU name); repeatable",
+    )
+
+
+def add_output_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--format csv|mat|parquet`` and ``--figure-format svg|pdf`` (see ``output_formats``)."""
+    from kneecosim.orchestration.output_formats import FIGURE_FORMATS, FORMATS
+
+    parser.add_argument(
+        "--format",
+        choices=list(FORMATS),
+        default="csv",
+        help="results file: csv (default, streamed), mat (MATLAB, one struct per instance) or "
+        "parquet; the units of every column are in results.json beside it",
+    )
+    parser.add_argument(
+        "--figure-format",
+        action="append",
+        choices=list(FIGURE_FORMATS),
+        help="also save the figure in this format besides figure.png (repeatable)",
+    )
+
+
+def _print_outcome(summary: dict[str, Any], name: str, out: Path, debug: bool) -> bool:
+    """The one-line outcome, the failing instance's FMU messages and the criteria."""
+    status = summary["status"]
+    ended_normally = status in ENDED_NORMALLY
+    line = f"{name}: {status} ({summary.get('message', '')}); results in {out}"
+    print(line, file=sys.stdout if ended_normally else sys.stderr, flush=True)
+    for case in summary.get("cases", [summary]):
+        log = case.get("fmu_log") or []
+        if case.get("status") not in ENDED_NORMALLY and log:
+            who = case.get("failed_instance") or "the FMU"
+            print(f"  {who} logged (last {len(log)}):", file=sys.stderr)
+            for message in log:
+                print(f"    {' '.join(str(message).split())}", file=sys.stderr)
+        if debug and case.get("traceback"):  # a bug in the master stopped the run
+            print(case["traceback"], file=sys.stderr, end="")
+    for case in summary.get("cases", [summary]):
+        for crit in case.get("criteria", []):
+            mark = "PASS" if crit["passed"] else "FAIL"
+            value = crit["value"]
+            shown = f"{value:.4g}" if isinstance(value, float) else str(value)
+            prefix = f"[{case['case']}] " if "case" in case else ""
+            print(f"  {mark} {prefix}{crit['label']}: {shown}")
+    return ended_normally
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from kneecosim.orchestration.output_formats import OutputFormatError, check_formats
+    from kneecosim.orchestration.runner import run_scenario
+
+    figure_formats = tuple(dict.fromkeys(args.figure_format or []))
+    try:
+        check_formats(args.format, figure_formats)
+    except OutputFormatError as exc:
+        raise UsageError(str(exc)) from None
+    scenario = with_run_options(load_any(args.scenario), RunOptions.from_arguments(args))
+    for params_file in args.params or []:  # like the scenario file's own values: later
+        # files, then a case's set, then --set win
+        apply_overrides(
+            scenario, load_params_file(Path(params_file), scenario), where=f"--params {params_file}"
+        )
+    overrides = parse_overrides(args.set or [])
+    out = Path(args.out) if args.out else Path("runs") / scenario.name
+    make_output_folder(out)
+    summary = run_scenario(
+        scenario,
+        out,
+        fmu_resolver(args.build_dir),
+        overrides,
+        progress=not args.quiet and sys.stderr.isatty(),
+        abandon_hung_steps=True,
+        output_format=args.format,
+        figure_formats=figure_formats,
+    )
+    ok = _print_outcome(summary, scenario.name, out, getattr(args, "debug", False))
+    return EXIT_OK if ok else EXIT_FAILED
+
+
+def register_run(sub: Any) -> None:
+    p = sub.add_parser("run", help="run a co-simulation scenario")
+    p.add_argument(
+        "scenario", help="scenario file (.toml, or an SSP package .ssp), or a shipped scenario name"
+    )
+    p.add_argument("--out", help="output folder (default: runs/<scenario>)")
+    add_override_arguments(p)
+    add_run_options(p)
+    p.add_argument(
+        "--params",
+        action="append",
+        metavar="FILE",
+        help='TOML file of "instance.variable" = value start values, e.g. from '
+        "'kneecosim identify' (repeatable; --set wins)",
+    )
+    p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_output_arguments(p)
+    p.set_defaults(func=_cmd_run)
+
+
+# -- export-ssp ----------------------------------------------------------------------------------
+def _cmd_export(args: argparse.Namespace) -> int:
+    from kneecosim.orchestration.ssp import export_ssp
+
+    options = RunOptions(stop_time=args.stop_time, algorithm=args.algorithm)
+    scenario = with_run_options(load_any(args.scenario), options)
+    apply_overrides(scenario, parse_overrides(args.set or []))
+    out = Path(args.out) if args.out else Path(args.scenario).with_suffix(".ssp")
+    export_ssp(scenario, out, fmu_resolver(args.build_dir))
+    print(out)
+    return EXIT_OK
+
+
+def register_export_ssp(sub: Any) -> None:
+    p = sub.add_parser(
+        "export-ssp",
+        help="write a scenario as an SSP 1.0 package (SystemStructure.ssd + FMUs)",
+        description="Write SCENARIO as an SSP 1.0 package that libcosim and other SSP tools run; "
+        "`kneecosim run X.ssp` runs it again.",
+    )
+    p.add_argument("scenario", help="scenario file (.toml or .ssp)")
+    p.add_argument("--out", help="the .ssp to write (default: SCENARIO with .ssp)")
+    add_override_arguments(p)
+    p.add_argument(
+        "--algorithm",
+        choices=ALGORITHMS,
+        default=None,
+        help="coupling to record in the package (default: the scenario's)",
+    )
+    p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")
+    p.set_defaults(func=_cmd_export)
+
+
+# -- sweep ---------------------------------------------------------------------------------------
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from kneecosim.api import sweep
+
+    if args.workers is not None and args.workers < 0:
+        raise UsageError("--workers must be 0 (no Dask: one run after another) or more")
+    report = sweep(
+        args.sweep,
+        args.out,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        build_dir=args.build_dir,
+        progress=not args.quiet,
+    )
+    print(
+        f"{report.name}: {report.runs} runs, {report.ok} ok, {report.failed} failed, "
+        f"{report.pending} not finished ({report.skipped} kept from before); "
+        f"results in {report.out}"
+    )
+    return EXIT_OK if report.pending == 0 and not report.interrupted else EXIT_FAILED
+
+
+def register_sweep(sub: Any) -> None:
+    p = sub.add_parser(
+        "sweep",
+        help="run many co-simulations of a scenario with varied parameters (Dask)",
+        description="Run a sweep file's cases in parallel: a local Dask cluster using all cores, "
+        "or an existing one (--scheduler). Started again with the same --out, finished runs are "
+        "kept. Exit status 0 when every run finished (some may have failed: see runs.csv).",
+    )
+    p.add_argument("sweep", help="sweep file (.toml), e.g. sweeps/fes_patients.toml")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default runs/<name>)")
+    p.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS", help="address of a running Dask scheduler"
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="local worker processes (default: all cores; 0: no Dask, one run after another)",
+    )
+    p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_sweep)

@@ -1,0 +1,47 @@
+"""FMU resolution: a scenario's ``fmu = "KneeJoint"`` (a kneecosim FMU by name) to a built file.
+
+The app layer's job, not the master's: orchestration gets a resolver function and never names a
+block.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from kneecosim.orchestration.scenario import ScenarioError
+
+
+def fmu_resolver(build_dir: Path | None = None, force: bool = False) -> Callable[[str], Path]:
+    """A resolver: kneecosim FMU name -> built ``.fmu``, built when missing or stale.
+
+    Parameters
+    ----------
+    build_dir
+        Where the FMUs are built (default: ``kneecosim.fmus.build.default_build_dir()``).
+    force
+        Rebuild even if up to date.
+
+    Returns
+    -------
+    Callable[[str], Path]
+        ``resolve(name)``; an unknown name raises :class:`ScenarioError` listing the known ones.
+    """
+    from kneecosim.fmus.build import ADAPTERS, build_fmu
+
+    def resolve(name: str) -> Path:
+        if name not in ADAPTERS:
+            raise ScenarioError(
+                f"unknown FMU '{name}': not a kneecosim FMU ({', '.join(sorted(ADAPTERS))}) "
+                "and not a path to a .fmu file"
+            )
+        return build_fmu(name, build_dir, force)
+
+    return resolve
+
+
+def known_fmus() -> list[str]:
+    """Names of the kneecosim FMUs, sorted."""
+    from kneecosim.fmus.build import ADAPTERS
+
+    return sorted(ADAPTERS)
