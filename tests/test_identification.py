@@ -23,6 +23,7 @@ from kneecosim.models.parameters import (
     AAN_IDENTIFIED,
     AAN_LITERATURE,
     AAN_SUBJECT,
+    DEFAULT_IDENTIFICATION,
     FES_HEALTHY,
     G,
     KneeParams,
@@ -287,7 +288,7 @@ def test_step_ii_fit_predicts_held_out_torque(wearer_record):
     assert res.r2_test > before
     assert res.correlation_test > 0.97
     # physiology stays inside the bounds (factors of the start values)
-    for name, (lo, hi) in dict(ident.DEFAULT_IDENTIFICATION.muscle_bounds).items():
+    for name, (lo, hi) in dict(DEFAULT_IDENTIFICATION.muscle_bounds).items():
         ratio = np.array(getattr(res.params, name)) / np.array(getattr(AAN_IDENTIFIED, name))
         assert np.all(ratio >= lo - 1e-9) and np.all(ratio <= hi + 1e-9), name
 
