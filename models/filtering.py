@@ -1,4 +1,4 @@
-"""Zero-lag filtering and numerical differentiation for identification (MODELS.md 6).
+"""Zero-lag filtering and numerical differentiation for identification (docs/physics.md §6).
 
 Filtering ("parallel filtering", Gautier & Poignet 2002, cited by [FES] 2.6.1): the measured
 angle is low-passed by a zero-lag Butterworth filter (the 4th-order design run forward and
@@ -75,7 +75,7 @@ def derivatives(x: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray]:
 def filtered_kinematics(
     phi: np.ndarray, fs: float, cutoff: float, order: int = 4
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Zero-lag filtered angle and its first two derivatives (MODELS.md 6, [AAN] III.B)."""
+    """Zero-lag filtered angle and its first two derivatives (docs/physics.md §6, [AAN] III.B)."""
     phi_f = zero_lag_lowpass(phi, fs, cutoff, order)
     dphi, ddphi = derivatives(phi_f, fs)
     return phi_f, dphi, ddphi

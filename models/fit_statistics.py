@@ -1,4 +1,4 @@
-"""Least squares with honest standard errors, and fit scores (MODELS.md 6).
+"""Least squares with honest standard errors, and fit scores (docs/physics.md §6).
 
 Uncertainties: the residuals of a filtered regression are coloured (low-passed), so the plain
 least-squares formula s^2 (A^T A)^-1 is wrong (too large or too small depending on where the

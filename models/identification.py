@@ -1,4 +1,4 @@
-"""Identification procedures of MODELS.md section 6, gathered in one namespace.
+"""Identification procedures of docs/physics.md §6, gathered in one namespace.
 
 The procedures live in one module per role; this module re-exports them so that
 ``from kneecosim.models import identification as ident`` keeps working:

@@ -1,4 +1,4 @@
-"""[AAN] III.A step II (MODELS.md 6): Hill muscle parameters from EMG and knee torque, eq. (22).
+"""[AAN] III.A step II (docs/physics.md §6): Hill muscle parameters from EMG and torque, eq. 22.
 
 Per muscle group, (l_s_t, l_o_m, F_max, S_c) of each muscle by nonlinear least squares; the
 standard errors use the Newey-West sandwich of ``fit_statistics`` with the Jacobian.

@@ -1,7 +1,7 @@
-"""[AAN] III.A step I (MODELS.md 6): K, tau_g from static holds (eq. 20), J, B from a chirp
+"""[AAN] III.A step I (docs/physics.md §6): K, tau_g from static holds (eq. 20), J, B from a chirp
 (eq. 21); the protocol that produces such a record; inverse dynamics of the knee plant.
 
-All angles are this project's knee flexion phi (rad, MODELS.md 0); torques extension-positive.
+Angles are knee flexion phi (rad, docs/physics.md §0); torques are extension-positive.
 """
 
 from __future__ import annotations
@@ -114,7 +114,7 @@ def find_static_holds(
 def identify_static(
     holds: Sequence[StaticHold], phi_r: float, tau_g: float | None = None
 ) -> LinearFit:
-    """[AAN] eq. (20) in phi (MODELS.md 0): tau_e = tau_g cos(phi) - K (phi - phi_r) at rest.
+    """[AAN] eq. (20) in phi (docs/physics.md §0): tau_e = tau_g cos(phi) - K (phi - phi_r) at rest.
 
     With ``tau_g`` None both tau_g and K are fitted (needs >= 3 holds at different angles);
     otherwise K alone (>= 2 holds).
@@ -136,7 +136,7 @@ def identify_orthosis(
     tau_g: float | None = None,
     settings: IdentificationSettings = DEFAULT_IDENTIFICATION,
 ) -> OrthosisResult:
-    """[AAN] III.A step I, MODELS.md 6, on one record of angle and orthosis motor torque.
+    """[AAN] III.A step I, docs/physics.md §6, on one record of angle and orthosis motor torque.
 
     Static holds (still for >= ``settings.hold_min_duration``) give K and, unless ``tau_g`` is
     given (e.g. from De Leva + the orthosis' own mass), tau_g too (eq. 20). The moving part
@@ -204,6 +204,6 @@ def inverse_dynamics_torque(
     tau_g: float,
     phi_r: float,
 ) -> np.ndarray:
-    """Extension torque acting on the shank, MODELS.md 1 solved for tau_ext:
+    """Extension torque acting on the shank, docs/physics.md §1 solved for tau_ext:
     tau_ext = tau_g cos(phi) - K (phi - phi_r) - J phi'' - B phi'."""
     return tau_g * np.cos(phi_f) - K * (phi_f - phi_r) - J * ddphi - B * dphi

@@ -1,7 +1,7 @@
-"""[FES] 2.6.1 pendulum test (MODELS.md 6): B and K of the knee from a free swing.
+"""[FES] 2.6.1 pendulum test (docs/physics.md §6): B and K of the knee from a free swing.
 
-The plant (MODELS.md 1): J phi'' = tau_g cos(phi) - B phi' - K (phi - phi_r) - tau_ext, with
-tau_ext = 0 during the swing; phi is knee flexion (rad, MODELS.md 0). Filtering and standard
+The plant (docs/physics.md §1): J phi'' = tau_g cos(phi) - B phi' - K (phi - phi_r) - tau_ext, with
+tau_ext = 0 during the swing; phi is knee flexion (rad, docs/physics.md §0). Filtering and standard
 errors: ``filtering`` and ``fit_statistics``.
 """
 
@@ -60,7 +60,7 @@ def identify_pendulum(
     t_start: float | None = None,
     t_end: float | None = None,
 ) -> PendulumResult:
-    """[FES] 2.6.1 pendulum test, MODELS.md 6: with no muscle torque
+    """[FES] 2.6.1 pendulum test, docs/physics.md §6: with no muscle torque
     J phi'' - tau_g cos(phi) = -B phi' - K (phi - phi_r), linear in (B, K).
 
     ``time`` uniform (s), ``phi`` flexion (rad). The window starts ``settings.filter_edge`` /

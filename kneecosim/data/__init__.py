@@ -1,4 +1,6 @@
-"""Package data: an excerpt of the public UCI "EMG dataset in Lower Limb".
+"""Package data of kneecosim: ``kneecosim.data.scenarios`` and ``kneecosim.data.sweeps``.
 
-See uci_lower_limb/README.md (authors, licence, what was changed).
+They are the repository's ``scenarios/`` and ``sweeps/`` folders (mapped in pyproject.toml), found
+through importlib.resources by ``kneecosim.resources``. ``uci_lower_limb/`` holds an excerpt of the
+public UCI "EMG dataset in Lower Limb" (its README names the authors, the licence and the changes).
 """

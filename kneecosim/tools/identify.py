@@ -71,7 +71,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     top = sub.add_parser(
         "identify",
-        help="identify knee, orthosis or muscle parameters from measurements (MODELS.md 6)",
+        help="identify knee, orthosis or muscle parameters from measurements (docs/physics.md §6)",
     )
     cmds = top.add_subparsers(dest="identify_command", required=True)
 

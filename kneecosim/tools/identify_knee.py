@@ -74,7 +74,7 @@ def cmd_pendulum(args: argparse.Namespace) -> int:
         out,
         entries,
         [
-            f"kneecosim identify pendulum {table.path.name} ([FES] 2.6.1, MODELS.md 6)",
+            f"kneecosim identify pendulum {table.path.name} ([FES] 2.6.1, docs/physics.md §6)",
             f"De Leva (1996): {args.sex}, {args.mass:g} kg, {args.height:g} m, {part}",
         ],
     )
@@ -140,7 +140,7 @@ def cmd_orthosis(args: argparse.Namespace) -> int:
     write_params(
         out,
         entries,
-        [f"kneecosim identify orthosis {table.path.name} ([AAN] III.A step I, MODELS.md 6)"],
+        [f"kneecosim identify orthosis {table.path.name} ([AAN] III.A step I, docs/physics.md §6)"],
     )
     print(f"wrote {out} (kneecosim run SCENARIO --params {out})")
     return 0

@@ -194,7 +194,8 @@ def cmd_muscles(args: argparse.Namespace) -> int:
         out,
         muscle_entries(res.params, args.instance),
         [
-            f"kneecosim identify muscles {table.path.name} ([AAN] III.A step II, MODELS.md 6)",
+            f"kneecosim identify muscles {table.path.name} "
+            "([AAN] III.A step II, docs/physics.md §6)",
             f"start {start.label}; held-out R^2 {res.r2_test:.4f}",
             "Read with kneecosim.tools.identify.muscles_from_params (Python).",
         ],
