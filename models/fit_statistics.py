@@ -84,6 +84,13 @@ def linear_least_squares(
     n, p = A.shape
     if n <= p:
         raise ValueError(f"{n} samples cannot determine {p} parameters")
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
+        raise ValueError("non-finite values in the regression (check the record)")
+    if np.linalg.matrix_rank(A) < p:
+        raise ValueError(
+            f"the record cannot separate {', '.join(names)}: their regressors are linearly "
+            "dependent (e.g. the angle does not move)"
+        )
     x, *_ = np.linalg.lstsq(A, b, rcond=None)
     res = b - A @ x
     if lags > 0:

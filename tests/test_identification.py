@@ -399,7 +399,7 @@ def test_identify_muscles_command_on_normalised_emg(wearer_record, tmp_path, cap
         ("time,angle\n0,1\n", "missing column 'phi'"),
         ("time,phi\n0,0.1\n0.01,abc\n", "'abc' is not a number"),
         ("time,phi\n0,0.1\n0.02,0.1\n0.01,0.1\n", "is not after the previous"),
-        ("time,phi\n0,0.1\n0.01,0.1\n", "too short"),
+        ("time,phi\n0,0.1\n0.01,0.2\n", "too short"),
         ("time,phi\n0,0.1,3\n", "3 fields, the header has 2"),
         ("", "empty file"),
     ],
@@ -410,6 +410,54 @@ def test_malformed_files_give_one_line_and_exit_2(tmp_path, capsys, content, mes
     assert main(["identify", "pendulum", str(path), "--mass", "75", "--height", "1.75"]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err and "Traceback" not in err
+
+
+def _constant(columns: str, n: int, values: str) -> str:
+    return columns + "\n" + "".join(f"{k * 0.01:g},{values}\n" for k in range(n))
+
+
+DATA_PROBLEMS = [
+    ("pendulum", "time,phi\n", [], "a header (time,phi) but no data rows"),
+    ("pendulum", "", [], "empty file"),
+    ("pendulum", "time,phi\n0,0.5\n", [], "too short"),
+    ("pendulum", _constant("time,phi", 2000, "0.5"), [], "the knee angle spans only 0 deg"),
+    ("pendulum", "time,phi\n0,0.5\n0.01,nan\n", [], "nan is not finite"),
+    ("pendulum", _constant("time,phi", 2000, "0.5"), ["--cutoff", "0"], "above 0"),
+    ("orthosis", "time,phi,tau_e\n", [], "no data rows"),
+    ("orthosis", _constant("time,phi,tau_e", 9000, "0.5,1"), [], "spans only 0 deg"),
+    ("orthosis", _constant("time,phi,tau_e", 9000, "0.5,1"), ["--cutoff", "0"], "above 0"),
+    ("muscles", "time,phi,tau_h,c_1\n", [], "no data rows"),
+    ("muscles", _constant("time,phi,tau_h,c_1", 3000, "0.5,1,0.1"), [], "spans only 0 deg"),
+    (
+        "muscles",
+        _constant("time,phi,tau_h,c_1", 3000, "0.5,1,0.1"),
+        ["--test-fraction", "2"],
+        "below 1",
+    ),
+]
+
+
+@pytest.mark.parametrize(("command", "content", "extra", "message"), DATA_PROBLEMS)
+def test_data_problems_exit_2_with_one_line_and_write_nothing(
+    tmp_path, capsys, command, content, extra, message
+):
+    """Issue 13/15: header only, empty, one row, constant angle, NaN, a zero cut-off: exit 2,
+    one line, no warning noise, and no parameter file (a constant angle once wrote K = -9.3)."""
+    path = tmp_path / "bad.csv"
+    path.write_text(content)
+    out = tmp_path / "out.toml"
+    body = ["--mass", "75", "--height", "1.75"] if command == "pendulum" else []
+    code = main(["identify", command, str(path), "--out", str(out), *body, *extra])
+    err = capsys.readouterr().err.strip()
+    assert code == 2, err
+    assert message in err and "\n" not in err and "Traceback" not in err and "Warning" not in err
+    assert not out.exists()
+
+
+def test_linear_least_squares_refuses_dependent_regressors():
+    A = np.column_stack((np.zeros(50), np.ones(50)))
+    with pytest.raises(ValueError, match="linearly dependent"):
+        ident.linear_least_squares(A, np.ones(50), ("B", "K"))
 
 
 def test_missing_torque_column_and_missing_file(tmp_path, capsys):

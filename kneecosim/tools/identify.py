@@ -17,12 +17,17 @@ CSV formats and parameter files: ``identify_io``. Each command lives in its own 
 from __future__ import annotations
 
 import argparse
+import warnings
+
+import numpy as np
 
 from kneecosim.tools.identify_emg_torque import cmd_emg_torque
 from kneecosim.tools.identify_io import (
     IdentifyError,
+    fraction,
     knee_from_params,
     muscles_from_params,
+    positive_hz,
     read_csv,
     read_params,
 )
@@ -40,11 +45,17 @@ __all__ = [
 
 
 def _wrap(func):
+    """Run a command: IdentifyError -> the CLI's usage error (exit 2, one line). numpy's
+    RuntimeWarnings are kept off stderr: inputs are validated (finite, moving, full rank) and
+    results checked, so a warning would only be noise around the one-line error."""
+
     def run(args: argparse.Namespace) -> int:
         from kneecosim.orchestration.cli import UsageError
 
         try:
-            return func(args)
+            with warnings.catch_warnings(), np.errstate(all="ignore"):
+                warnings.simplefilter("ignore", RuntimeWarning)
+                return func(args)
         except IdentifyError as exc:
             raise UsageError(str(exc)) from None
 
@@ -84,7 +95,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sex", choices=("male", "female"), default="male")
     p.add_argument("--shank-only", action="store_true", help="De Leva shank without the foot")
     p.add_argument("--phi-r-deg", type=float, default=90.0, help="rest angle of K, deg")
-    p.add_argument("--cutoff", type=float, default=3.0, help="zero-lag filter cut-off, Hz")
+    p.add_argument("--cutoff", type=positive_hz, default=3.0, help="zero-lag filter cut-off, Hz")
     p.add_argument("--start", type=float, default=None, help="fit window start, s")
     p.add_argument("--end", type=float, default=None, help="fit window end, s")
     _add_common(p, "knee")
@@ -102,7 +113,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="gravity torque m g l_c, N m (default: identified from the holds)",
     )
     p.add_argument("--phi-r-deg", type=float, default=90.0, help="rest angle of K, deg")
-    p.add_argument("--cutoff", type=float, default=3.0, help="zero-lag filter cut-off, Hz")
+    p.add_argument("--cutoff", type=positive_hz, default=3.0, help="zero-lag filter cut-off, Hz")
     _add_common(p, "knee")
     p.set_defaults(func=_wrap(cmd_orthosis), kind="orthosis")
 
@@ -140,7 +151,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--f-max-bounds", help="F_max bounds as factors of the start, 'lo,hi'")
     p.add_argument(
         "--test-fraction",
-        type=float,
+        type=fraction,
         default=0.25,
         help="fraction at the end held out for R^2 (default 0.25; 0: none)",
     )

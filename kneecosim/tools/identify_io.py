@@ -7,6 +7,7 @@ Parameter files are TOML lines ``"instance.variable" = value  # comment`` that
 
 from __future__ import annotations
 
+import argparse
 import csv
 import math
 from collections.abc import Sequence
@@ -63,6 +64,8 @@ def read_csv(path: str | Path, required: Sequence[str] = ("time",)) -> Table:
         raise IdentifyError(
             f"{path}: missing column(s) {', '.join(missing)} (header: {', '.join(names)})"
         )
+    if len(rows) == 1:
+        raise IdentifyError(f"{path}: a header ({','.join(names)}) but no data rows")
     values = np.empty((len(rows) - 1, len(names)))
     for k, (line, row) in enumerate(rows[1:]):
         if len(row) != len(names):
@@ -131,6 +134,38 @@ def uniform(
         out = resample_uniform(t, *(signals[n] for n in names))
         t, signals = out[0], dict(zip(names, out[1:]))
     return t, signals, 1.0 / step
+
+
+def require_motion(table: Table, phi: np.ndarray, what: str, min_range_deg: float = 1.0) -> None:
+    """The angle must move: a constant angle identifies nothing (it would give a fit of noise)."""
+    span = math.degrees(float(np.ptp(phi))) if len(phi) else 0.0
+    if not span >= min_range_deg:
+        raise IdentifyError(
+            f"{table.path}: the knee angle spans only {span:.3g} deg; {what} needs it to move "
+            f"(at least {min_range_deg:g} deg)"
+        )
+
+
+def positive_hz(text: str) -> float:
+    """argparse type: a finite frequency > 0 (Hz)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"{text} Hz: must be a finite frequency above 0")
+    return value
+
+
+def fraction(text: str) -> float:
+    """argparse type: a number in [0, 1)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(f"{text}: must be at least 0 and below 1")
+    return value
 
 
 # ------------------------------------------------------------------ parameter files

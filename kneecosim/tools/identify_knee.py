@@ -15,6 +15,7 @@ from kneecosim.tools.identify_io import (
     fmt_pm,
     fmt_se,
     read_csv,
+    require_motion,
     uniform,
     write_params,
 )
@@ -34,6 +35,7 @@ def cmd_pendulum(args: argparse.Namespace) -> int:
     phi = angle_column(table)
     need = 2 * settings.filter_edge / args.cutoff + 1.0
     t, sig, fs = uniform(table, {"phi": phi}, need, "the pendulum test")
+    require_motion(table, sig["phi"], "the pendulum test")
     if args.cutoff >= 0.5 * fs:
         raise IdentifyError(f"--cutoff {args.cutoff} Hz must be below half the rate {fs:g} Hz")
     phi_r = math.radians(args.phi_r_deg)
@@ -96,6 +98,7 @@ def cmd_orthosis(args: argparse.Namespace) -> int:
         2 * settings.filter_edge / args.cutoff + 2.0,
         "step I",
     )
+    require_motion(table, sig["phi"], "step I")
     if args.cutoff >= 0.5 * fs:
         raise IdentifyError(f"--cutoff {args.cutoff} Hz must be below half the rate {fs:g} Hz")
     phi_r = math.radians(args.phi_r_deg)

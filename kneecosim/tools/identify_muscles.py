@@ -17,6 +17,7 @@ from kneecosim.tools.identify_io import (
     knee_from_params,
     muscle_entries,
     read_csv,
+    require_motion,
     uniform,
     write_params,
 )
@@ -104,6 +105,7 @@ def cmd_muscles(args: argparse.Namespace) -> int:
     t, sig, fs = uniform(
         table, signals, 2 * settings.filter_edge / settings.orthosis_cutoff + 2.0, "step II"
     )
+    require_motion(table, sig["phi"], "step II")
     emg = np.column_stack([sig[f"ch{k}"] for k in range(emg.shape[1])])
     channel_map = parse_channel_map(args.channel_map)
     if max(channel_map) >= emg.shape[1]:
