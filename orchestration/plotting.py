@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -10,6 +11,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.colors import to_hex  # noqa: E402
 
 Arrays = dict[str, np.ndarray]
 
@@ -17,6 +19,12 @@ Arrays = dict[str, np.ndarray]
 #: Panel ``legend`` values: beside the panel on the right (default), below it, or none. A legend
 #: never sits inside the axes, so it cannot cover a curve.
 LEGEND_PLACES = ("right", "below", "none")
+
+
+def _has_colour(style: str) -> bool:
+    """Whether a matplotlib format string names a colour ("k--", "C1-"; markers use no colour
+    letters)."""
+    return bool(re.search(r"[bgrcmykw]|C\d", style))
 
 
 def _legend(ax: Any, place: str, earlier: list[set[tuple[str, str]]]) -> None:
@@ -30,7 +38,7 @@ def _legend(ax: Any, place: str, earlier: list[set[tuple[str, str]]]) -> None:
     handles, labels = ax.get_legend_handles_labels()
     if place == "none" or not handles:
         return
-    entries = {(lab, str(h.get_color())) for h, lab in zip(handles, labels)}
+    entries = {(lab, to_hex(h.get_color())) for h, lab in zip(handles, labels)}
     if any(entries <= seen for seen in earlier):
         return
     earlier.append(entries)
@@ -80,7 +88,7 @@ def draw_runs(layout: dict[str, Any], runs: list[tuple[str, Arrays]]) -> Any:
                     name = lab
                 elif per_run:
                     name = run_label
-                    if not (i < len(styles) and styles[i]):
+                    if not _has_colour(style):
                         kw["color"] = f"C{r % 10}"
                 else:
                     name = f"{lab} ({run_label})"

@@ -148,7 +148,12 @@ def test_legends_are_kept_off_the_data(place):
 
     layout = {
         "panels": [
-            {"signals": ["a.ref", "a.x"], "shared": ["a.ref"], "legend": place},
+            {
+                "signals": ["a.ref", "a.x"],
+                "shared": ["a.ref"],
+                "styles": ["k--", "-"],
+                "legend": place,
+            },  # fmt: skip
             {"signals": ["a.x"], "legend": place},
         ]
     }
