@@ -196,3 +196,32 @@ def test_mat_and_parquet_keep_integers_exact_and_strings_as_text(tmp_path):
     assert table["a.s"] == ["on", "off"] and table["a.n"] == [2**60 + 1, 3]
     units = json.loads((tmp_path / "results.json").read_text())["columns"]
     assert "unit" not in units[1] and units[0]["unit"] == "s"  # none declared: no unit key
+
+
+def test_mat_file_loads_in_gnu_octave_with_struct_per_instance(runs):
+    """MATLAB's own loader is not available here; GNU Octave (Debian's octave, installed by
+    .ci/run) reads MATLAB v5 files the same way: ``S = load(...); S.knee.phi``."""
+    import os
+    import shutil
+    import subprocess
+
+    octave = shutil.which("octave-cli")
+    if octave is None:
+        if os.environ.get("CI"):
+            pytest.fail("CI: octave-cli is missing (.ci/run installs Debian's octave)")
+        pytest.skip("GNU Octave is not installed (apt-get install octave)")
+    csv = read_results(runs["csv"] / "results.csv")
+    script = (
+        "S = load('results.mat'); "
+        "printf('%d %.17g %.17g %s\\n', numel(S.knee.phi), S.knee.phi(end), "
+        "S.controller.alpha(end), strjoin(fieldnames(S)', ','));"
+    )
+    proc = subprocess.run(
+        [octave, "--no-gui", "--no-window-system", "--eval", script],
+        cwd=runs["mat"], capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    n, phi, alpha, fields = proc.stdout.split()
+    assert int(n) == len(csv["time"])
+    assert float(phi) == csv["knee.phi"][-1] and float(alpha) == csv["controller.alpha"][-1]
+    assert fields.split(",")[:2] == ["time", "knee"]

@@ -59,7 +59,9 @@ def test_ci_runs_ruff_installs_chromium_and_runs_the_readme_test_command():
     lines = [ln.strip() for ln in (ROOT / ".ci" / "run").read_text().splitlines()]
     code = [ln for ln in lines if ln and not ln.startswith("#")]
     assert "ruff check ." in code and "ruff format --check ." in code
-    assert any("apt-get install" in ln and "chromium" in ln for ln in code)
+    assert any("apt-get install" in ln for ln in code)
+    assert "command -v chromium >/dev/null 2>&1 || apt_install chromium" in code
+    assert any(ln.startswith("command -v octave-cli") and "apt_install octave" in ln for ln in code)
     assert code[-1] == readme_commands()[1]
 
 
