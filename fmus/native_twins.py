@@ -33,7 +33,7 @@ from kneecosim.fmus.native_fmu import (
 #: Longest String parameter a twin holds (bytes, terminating NUL included).
 STRING_CAP = 4096
 #: Shared C files every twin is compiled with.
-RUNTIME_FILES = ("twin_fmi2.h", "twin_pymath.h")
+RUNTIME_FILES = ("twin_fmi2.h", "twin_pymath.h", "demar_model.h")
 
 
 @dataclass(frozen=True)
@@ -51,6 +51,7 @@ TWINS: dict[str, Twin] = {
     for t in (
         Twin("StimulatorC", "Stimulator", "stimulator_c.c"),
         Twin("ReferenceC", "Reference", "reference_c.c"),
+        Twin("DemarQuadricepsC", "DemarQuadriceps", "demar_quadriceps_c.c"),
     )
 }
 

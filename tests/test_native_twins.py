@@ -2,7 +2,8 @@
 
 For each twin: the same interface as the Python FMU (every variable's name, value reference,
 type, causality, variability, unit, bounds, start, description; the same output dependencies),
-the same outputs at every step within 1e-12 relative for random input sequences and every mode,
+the same outputs at every step for random input sequences and every mode (bit for bit where the
+C does the same operations; the issue's bound is 1e-12 relative),
 the same result after a state save / restore, and the same refusals of bad parameters with the
 same logged reason.
 """
@@ -10,6 +11,9 @@ same logged reason.
 from __future__ import annotations
 
 import math
+import shutil
+import subprocess
+import zipfile
 from pathlib import Path
 
 import fmpy
@@ -19,7 +23,9 @@ import pytest
 from kneecosim.fmus.build import build_fmu
 from kneecosim.fmus.native_fmu import find_compiler
 from kneecosim.fmus.native_twins import TWINS
-from tests.twin_checks import assert_twins_agree, drive, refusal
+from kneecosim.orchestration.doctor import run_in_c_host
+from kneecosim.orchestration.fmi import FmuFile, Slave
+from tests.twin_checks import assert_twins_agree, drive, random_sequence, refusal
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 
@@ -64,11 +70,11 @@ def steps_mixed(n: int) -> list[float]:
     return [2.5e-3 if k % 7 == 3 else 3e-4 if k % 11 == 5 else 1e-3 for k in range(n)]
 
 
-def assert_rollback_is_exact(py, c, params, inputs, steps):
-    """Save at step 40, run 25 steps, restore: both FMUs then give the uninterrupted run."""
-    plain = drive(c, params, inputs, steps)
+def assert_rollback_is_exact(py, c, params, inputs, steps, **kwargs):
+    """Save at step 40, run 25 steps, restore: each FMU then gives its uninterrupted run."""
     for path in (py, c):
-        rolled = drive(path, params, inputs, steps, rollback=(40, 25))
+        plain = drive(path, params, inputs, steps, **kwargs)
+        rolled = drive(path, params, inputs, steps, rollback=(40, 25), **kwargs)
         assert rolled.failure is None, rolled.failure
         assert np.array_equal(rolled.rows, plain.rows, equal_nan=True)
 
@@ -87,7 +93,7 @@ def test_stimulator_twin(pair, case):
     py, c = pair("StimulatorC")
     params = STIMULATOR_CASES[case]
     steps = steps_mixed(300)
-    a, _ = assert_twins_agree(py, c, params, lambda k, t: {}, steps)
+    a, _ = assert_twins_agree(py, c, params, lambda k, t: {}, steps, tolerance=0.0)
     alpha = a.rows[:, a.names.index("alpha")]
     assert alpha.min() >= 0.0 and alpha.max() <= 1.0
     assert_rollback_is_exact(py, c, params, lambda k, t: {}, steps)
@@ -132,7 +138,7 @@ def test_reference_twin(pair, case, start):
     py, c = pair("ReferenceC")
     params = REFERENCE_CASES[case]
     steps = steps_mixed(300)
-    a, _ = assert_twins_agree(py, c, params, lambda k, t: {}, steps, start=start)
+    a, _ = assert_twins_agree(py, c, params, lambda k, t: {}, steps, 0.0, start=start)
     assert np.ptp(a.rows[:, a.names.index("phi_ref")]) > 0.1  # the reference moves
     assert_rollback_is_exact(py, c, params, lambda k, t: {}, steps)
 
@@ -154,3 +160,107 @@ def test_reference_twin_refuses_what_the_python_fmu_refuses(pair, case):
     py, c = pair("ReferenceC")
     reason = refusal(py, REFERENCE_BAD[case])
     assert reason and refusal(c, REFERENCE_BAD[case]) == reason
+
+
+# -- DemarQuadricepsC ----------------------------------------------------------------------------
+def muscle_inputs(seed: int, n: int, nan_every: int = 0):
+    """Random pulse widths (0..600 us, threshold and saturation crossed), a random walk of the
+    knee angle and random velocities; every ``nan_every``-th step the inputs are NaN."""
+    pw = random_sequence(seed, n, -1e-4, 6e-4)
+    phi = 1.2 + np.cumsum(random_sequence(seed + 1, n, -0.02, 0.02))
+    dphi = random_sequence(seed + 2, n, -3.0, 3.0)
+
+    def inputs(k: int, t: float) -> dict[str, float]:
+        if nan_every and k % nan_every == nan_every - 1:
+            return {"pulse_width": math.nan, "phi": math.nan, "dphi": math.inf}
+        return {"pulse_width": pw[k], "phi": phi[k], "dphi": dphi[k]}
+
+    return inputs
+
+
+DEMAR_CASES = {
+    "full": ({"model": "full"}, 0.0),
+    "full, 33 Hz, long contraction": ({"model": "full", "frequency": 33.0, "T_c": 0.05}, 0.0),
+    "full, negative start": ({"model": "full", "Kc0": 2e3, "Fc0": 150.0}, -0.0137),
+    "simplified": ({"model": "simplified"}, 0.0),
+    "simplified, other muscle": ({"model": "simplified", "u_ch": 3.0, "Fm": 1200.0}, 0.0),
+}
+
+
+@pytest.mark.parametrize("case", sorted(DEMAR_CASES))
+def test_demar_quadriceps_twin(pair, case):
+    py, c = pair("DemarQuadricepsC")
+    params, start = DEMAR_CASES[case]
+    steps = steps_mixed(600)
+    steps[100:103] = [0.1, 0.0371, 1e-5]  # long steps across many pulses, and a tiny one
+    inputs = muscle_inputs(7, len(steps), nan_every=97)
+    a, _ = assert_twins_agree(py, c, params, inputs, steps, 0.0, start=start)
+    assert a.rows[:, a.names.index("force")].max() > 50.0  # the muscle contracts
+    assert_rollback_is_exact(py, c, params, inputs, steps, start=start)
+
+
+DEMAR_BAD = {
+    "model": {"model": "fast"},
+    "frequency": {"frequency": 0.0},
+    "geometry": {"L0": 0.01},
+    "force-length width": {"b_l": 0.0},
+    "recruitment": {"pw_slope": 0.0, "pulse_width": 3e-4},
+}
+
+
+@pytest.mark.parametrize("case", sorted(DEMAR_BAD))
+def test_demar_quadriceps_twin_refuses_what_the_python_fmu_refuses(pair, case):
+    py, c = pair("DemarQuadricepsC")
+    reason = refusal(py, DEMAR_BAD[case])
+    assert reason and refusal(c, DEMAR_BAD[case]) == reason
+
+
+# -- no Python in the host -----------------------------------------------------------------------
+#: Real start values for the C host run (it sets Reals only): inputs that make each block work.
+HOST_SETS = {
+    "StimulatorC": {"alpha_after": 0.4, "t_on": 0.05},
+    "ReferenceC": {"initial": 1.4, "final": 0.9, "t_start": 0.02},
+    "DemarQuadricepsC": {"pulse_width": 3e-4, "dphi": 0.5},
+}
+
+
+def fmpy_rows(path: Path, sets: dict[str, float], outputs: list[str], stop: float, h: float):
+    """The C host's loop (times k*h) through fmpy, for comparison."""
+    fmu = FmuFile(path)
+    slave = Slave(fmu, "host")
+    v = fmu.variables
+    try:
+        for name, value in sets.items():
+            slave.set_value(v[name], value)
+        slave.setup(0.0, stop)
+        slave.exit_initialization()
+        rows = [[0.0, *(slave.get_value(v[n]) for n in outputs)]]
+        for k in range(1, round(stop / h) + 1):
+            slave.do_step((k - 1) * h, h)
+            rows.append([k * h, *(slave.get_value(v[n]) for n in outputs)])
+        return np.array(rows)
+    finally:
+        slave.free()
+        fmu.cleanup()
+
+
+@pytest.mark.parametrize("name", sorted(TWINS))
+def test_twin_runs_in_a_c_host_with_an_empty_environment(pair, name, build_dir, tmp_path):
+    _, c = pair(name)
+    md = fmpy.read_model_description(str(c))
+    outputs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    sets = HOST_SETS[name]
+    expected = fmpy_rows(c, sets, outputs, 0.3, 1e-3)
+    for _ in range(3):  # load, step, free, exit: three whole cycles, each in a new process
+        result = run_in_c_host(c, 0.3, 1e-3, sets, outputs, {}, build_dir)
+        assert result.returncode == 0, result.stderr
+        rows = np.array([[float(x) for x in line.split(",")] for line in result.stdout.split()])
+        assert np.array_equal(rows[:, 1:], expected[:, 1:])
+    assert np.ptp(expected[:, 1:], axis=0).max() > 0  # the block did something
+    with zipfile.ZipFile(c) as zf:
+        binary = next(n for n in zf.namelist() if n.startswith("binaries/"))
+        zf.extract(binary, tmp_path)
+    if shutil.which("ldd"):
+        linked = subprocess.run(["ldd", str(tmp_path / binary)], capture_output=True, text=True)
+        assert linked.returncode == 0 and "libc" in linked.stdout
+        assert "python" not in linked.stdout.lower()

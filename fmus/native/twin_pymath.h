@@ -22,6 +22,15 @@
 /* math.pi (M_PI is not in strict C99) */
 #define PY_PI 3.141592653589793
 
+/* libm through pointers the compiler cannot see through: CPython calls these functions, so the
+   twin must too (gcc would turn pow(x, 2.0) into x*x, which glibc's pow does not always equal,
+   or a sin and a cos of one angle into one sincos). */
+typedef double (*libm1)(double);
+typedef double (*libm2)(double, double);
+static libm1 volatile libm_exp = exp, libm_log = log, libm_sin = sin, libm_cos = cos;
+static libm1 volatile libm_tanh = tanh, libm_atan = atan, libm_log1p = log1p;
+static libm2 volatile libm_pow = pow, libm_atan2 = atan2;
+
 /* The innermost entry point that catches a twin_raise (per thread: instances may step in
    parallel threads) and the "Type: message" it raised. */
 static __thread jmp_buf *twin_catch;
@@ -77,14 +86,14 @@ static inline double py_div(double a, double b) {
 }
 
 static inline double py_exp(double x) {
-    double r = exp(x);
+    double r = libm_exp(x);
     if (isinf(r) && isfinite(x)) twin_raise("OverflowError", "math range error");
     return r;
 }
 
 static inline double py_log(double x) {
     if (x <= 0.0) twin_raise("ValueError", "math domain error");
-    return log(x);
+    return libm_log(x);
 }
 
 static inline double py_sqrt(double x) {
@@ -94,12 +103,12 @@ static inline double py_sqrt(double x) {
 
 static inline double py_sin(double x) {
     if (isinf(x)) twin_raise("ValueError", "math domain error");
-    return sin(x);
+    return libm_sin(x);
 }
 
 static inline double py_cos(double x) {
     if (isinf(x)) twin_raise("ValueError", "math domain error");
-    return cos(x);
+    return libm_cos(x);
 }
 
 /* x ** y for floats */
@@ -107,7 +116,7 @@ static inline double py_pow(double x, double y) {
     double r;
     if (x == 0.0 && y < 0.0)
         twin_raise("ZeroDivisionError", "0.0 cannot be raised to a negative power");
-    r = pow(x, y);
+    r = libm_pow(x, y);
     if (isinf(r) && isfinite(x) && isfinite(y))
         twin_raise("OverflowError", "(34, 'Numerical result out of range')");
     return r;
