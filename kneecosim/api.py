@@ -14,7 +14,6 @@ Examples
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -100,9 +99,9 @@ class Result:
         ``path`` (PNG, or by its suffix) if given."""
         from kneecosim.orchestration.plotting import draw_runs, save_figure
 
-        layout = self.scenario.plot
-        if not layout or not layout.get("panels"):
+        if not self.scenario.plot.panels:
             raise UsageError(f"{self.scenario.where}: the scenario has no [plot] panels")
+        layout = self.scenario.plot.layout()
         runs = [(r.summary.get("label") or n, r.data) for n, r in self.cases.items()]
         fig = draw_runs(layout, runs or [(self.scenario.name, self.data)])
         if path is not None:
@@ -114,7 +113,7 @@ class Result:
 
 def _scenario(scenario: str | Path | Scenario) -> Scenario:
     if isinstance(scenario, Scenario):
-        return copy.deepcopy(scenario)
+        return scenario  # frozen: every change below makes a new one
     return load_any(scenario)
 
 
@@ -184,18 +183,15 @@ def run(
         summary = run_scenario(sc, folder, resolve, overrides, progress=progress)
         return _read_back(sc, summary, folder)
     if not sc.cases:
-        apply_overrides(sc, overrides)
+        sc = apply_overrides(sc, overrides)
         summary, data = run_single(sc, None, resolve, progress=progress)
         return Result(sc, summary, data)
     cases: dict[str, Result] = {}
-    for case in sc.cases:
-        one = copy.deepcopy(sc)
-        apply_overrides(one, case.set, where=f"case '{case.name}'")
-        apply_overrides(one, overrides)
-        one.name = f"{sc.name}/{case.name}"
-        one.cases = []
+    for case in sc.cases:  # as run_scenario: the case's set, then ``set``
+        one = apply_overrides(sc, case.set, where=f"case '{case.name}'")
+        one = apply_overrides(one, overrides).renamed(f"{sc.name}/{case.name}")
         summary, data = run_single(one, None, resolve, progress=progress)
-        summary.update(case=case.name, label=case.label)
+        summary.update(case=case.name, label=case.display)
         cases[case.name] = Result(one, summary, data)
         if summary["status"] == "interrupted":
             break

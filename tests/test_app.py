@@ -111,11 +111,11 @@ def test_run_options_reach_the_run(tmp_path, capsys):
     "args,text",
     [
         (("--step", "nosuch=0.01"), "--step nosuch=...: no component 'nosuch'"),
-        (("--step", "controller=0.0015"), "not an integer multiple of the base step"),
+        (("--step", "controller=0.0015"), "is not a whole multiple of the base step"),
         (("--step", "controller"), "expected INSTANCE=VALUE"),
         (("--fmu", "knee=missing.fmu"), "--fmu ...=missing.fmu: no such FMU file"),
         (("--fmu", "nosuch=KneeJoint"), "--fmu nosuch=...: no component 'nosuch'"),
-        (("--output-interval", "0.0015"), "output_interval 0.0015 s is not an integer multiple"),
+        (("--output-interval", "0.0015"), "output_interval 0.0015 s must be a whole multiple"),
         (("--step-size", "0"), "--step-size 0.0: must be a positive number"),
         (("--output-variables", "phi"), "expected instance.variable names"),
         (("--output-variables", "knee.phii"), "recorded variable 'knee.phii'"),
@@ -169,7 +169,7 @@ def test_python_api(tmp_path, capsys):
     assert result.ok and result.status == "ok"
     frame = result.to_pandas()
     assert frame.shape == (3001, len(result.data)) and "knee.phi" in frame
-    assert set(result.metrics) == {m["name"] for m in result.scenario.metrics}
+    assert set(result.metrics) == {m.name for m in result.scenario.metrics}
     assert [c["label"] for c in result.criteria] == [
         c.get("label") for c in result.summary["criteria"]
     ]

@@ -148,7 +148,12 @@ def test_legends_are_kept_off_the_data(place):
 
     layout = {
         "panels": [
-            {"signals": ["a.ref", "a.x"], "shared": ["a.ref"], "legend": place},
+            {
+                "signals": ["a.ref", "a.x"],
+                "shared": ["a.ref"],
+                "styles": ["k--", "-"],
+                "legend": place,
+            },  # fmt: skip
             {"signals": ["a.x"], "legend": place},
         ]
     }
@@ -168,3 +173,55 @@ def test_a_legend_on_the_data_is_detected():
     plt.close(fig)
     with pytest.raises(ValueError, match="legend = 'upper right'"):
         draw_runs({"panels": [{"signals": ["a.x"], "legend": "upper right"}]}, _runs(1))
+
+
+def test_mat_and_parquet_keep_integers_exact_and_strings_as_text(tmp_path):
+    from types import SimpleNamespace
+
+    from kneecosim.orchestration.output_formats import describe_columns, write_outputs
+
+    pq = pytest.importorskip("pyarrow.parquet", reason="pyarrow is in the [test] extra")
+    data = {
+        "time": np.array([0.0, 1.0]),
+        "a.s": np.array(["on", "off"], dtype=object),
+        "a.n": np.array([2**60 + 1, 3], dtype=np.int64),
+    }
+    var = SimpleNamespace(unit=None, description="", causality="output", fmi_type="Int64")
+    columns = describe_columns(["a.s", "a.n"], lambda name: var)
+    write_outputs(tmp_path, data, columns, "mat")
+    write_outputs(tmp_path, data, columns, "parquet")
+    mat = scipy.io.loadmat(tmp_path / "results.mat", simplify_cells=True)
+    assert list(mat["a"]["s"]) == ["on", "off"] and int(mat["a"]["n"][0]) == 2**60 + 1
+    table = pq.read_table(tmp_path / "results.parquet").to_pydict()
+    assert table["a.s"] == ["on", "off"] and table["a.n"] == [2**60 + 1, 3]
+    units = json.loads((tmp_path / "results.json").read_text())["columns"]
+    assert "unit" not in units[1] and units[0]["unit"] == "s"  # none declared: no unit key
+
+
+def test_mat_file_loads_in_gnu_octave_with_struct_per_instance(runs):
+    """MATLAB's own loader is not available here; GNU Octave (Debian's octave, installed by
+    .ci/run) reads MATLAB v5 files the same way: ``S = load(...); S.knee.phi``."""
+    import os
+    import shutil
+    import subprocess
+
+    octave = shutil.which("octave-cli")
+    if octave is None:
+        if os.environ.get("CI"):
+            pytest.fail("CI: octave-cli is missing (.ci/run installs Debian's octave)")
+        pytest.skip("GNU Octave is not installed (apt-get install octave)")
+    csv = read_results(runs["csv"] / "results.csv")
+    script = (
+        "S = load('results.mat'); "
+        "printf('%d %.17g %.17g %s\\n', numel(S.knee.phi), S.knee.phi(end), "
+        "S.controller.alpha(end), strjoin(fieldnames(S)', ','));"
+    )
+    proc = subprocess.run(
+        [octave, "--no-gui", "--no-window-system", "--eval", script],
+        cwd=runs["mat"], capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    n, phi, alpha, fields = proc.stdout.split()
+    assert int(n) == len(csv["time"])
+    assert float(phi) == csv["knee.phi"][-1] and float(alpha) == csv["controller.alpha"][-1]
+    assert fields.split(",")[:2] == ["time", "knee"]

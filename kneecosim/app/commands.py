@@ -156,7 +156,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     scenario = with_run_options(load_any(args.scenario), RunOptions.from_arguments(args))
     for params_file in args.params or []:  # like the scenario file's own values: later
         # files, then a case's set, then --set win
-        apply_overrides(
+        scenario = apply_overrides(
             scenario, load_params_file(Path(params_file), scenario), where=f"--params {params_file}"
         )
     overrides = parse_overrides(args.set or [])
@@ -203,7 +203,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
     options = RunOptions(stop_time=args.stop_time, algorithm=args.algorithm)
     scenario = with_run_options(load_any(args.scenario), options)
-    apply_overrides(scenario, parse_overrides(args.set or []))
+    scenario = apply_overrides(scenario, parse_overrides(args.set or []))
     out = Path(args.out) if args.out else Path(args.scenario).with_suffix(".ssp")
     export_ssp(scenario, out, fmu_resolver(args.build_dir))
     print(out)

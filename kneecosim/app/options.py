@@ -10,7 +10,6 @@
 
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,7 +19,6 @@ from kneecosim.errors import UsageError
 from kneecosim.orchestration.scenario import (
     Scenario,
     ScenarioError,
-    check_times,
     load_scenario,
     parse_override,
 )
@@ -174,84 +172,101 @@ def _instance(scenario: Scenario, name: str, option: str) -> None:
 
 
 def with_run_options(scenario: Scenario, options: RunOptions) -> Scenario:
-    """A copy of ``scenario`` with ``options`` applied and checked (the original is unchanged)."""
-    sc = copy.deepcopy(scenario)
+    """A new scenario with ``options`` applied, validated again (the original is unchanged)."""
     for option, value in (
         ("--step-size", options.step_size),
         ("--output-interval", options.output_interval),
     ):
         _positive(value, option)
+    sim: dict[str, Any] = {}
     if options.start_time is not None:
         if not math.isfinite(options.start_time):
             raise UsageError(f"--start-time {options.start_time}: must be a finite time")
-        sc.start_time = float(options.start_time)
-        late = [e.time for e in sc.events if e.time < sc.start_time]
+        sim["start_time"] = float(options.start_time)
+        late = [e.time for e in scenario.events if e.time < options.start_time]
         if late:
             raise UsageError(
-                f"--start-time {options.start_time}: {sc.where} has events before it "
+                f"--start-time {options.start_time}: {scenario.where} has events before it "
                 f"(at t = {', '.join(f'{t:g}' for t in late)} s)"
             )
+    start = sim.get("start_time", scenario.start_time)
     if options.stop_time is not None:
-        if not math.isfinite(options.stop_time) or options.stop_time <= sc.start_time:
+        if not math.isfinite(options.stop_time) or options.stop_time <= start:
             raise UsageError(
-                f"--stop-time {options.stop_time} must be after the start time {sc.start_time}"
+                f"--stop-time {options.stop_time}: must be a finite time after the start "
+                f"time {start}"
             )
-        sc.stop_time = float(options.stop_time)
+        sim["stop_time"] = float(options.stop_time)
     if options.step_size is not None:
-        sc.step = float(options.step_size)
+        sim["step"] = float(options.step_size)
     if options.output_interval is not None:
-        sc.output_interval = float(options.output_interval)
-    elif options.step_size is not None and sc.output_interval < sc.step:
-        sc.output_interval = sc.step
+        sim["output_interval"] = float(options.output_interval)
     if options.algorithm is not None:
         if options.algorithm not in ALGORITHMS:
             raise UsageError(f"--algorithm {options.algorithm}: not one of {', '.join(ALGORITHMS)}")
-        sc.algorithm = options.algorithm
+        sim["algorithm"] = options.algorithm
+    changes: dict[str, Any] = {}
+    if sim:
+        changes["simulation"] = scenario.simulation.model_copy(update=sim)
+    components = dict(scenario.components)
     for name, step in options.steps.items():
-        _instance(sc, name, "--step")
+        _instance(scenario, name, "--step")
         _positive(float(step), f"--step {name}=")
-        sc.components[name].step = float(step)
+        components[name] = components[name].model_copy(update={"step": float(step)})
     for name, fmu in options.fmus.items():
-        _instance(sc, name, "--fmu")
-        sc.components[name].fmu = _fmu_reference(fmu)
+        _instance(scenario, name, "--fmu")
+        components[name] = components[name].model_copy(update={"fmu": _fmu_reference(fmu)})
+    if options.steps or options.fmus:
+        changes["components"] = components
     if options.output_variables is not None:
         bad = [v for v in options.output_variables if "." not in v]
         if bad or not options.output_variables:
             raise UsageError(
-                f"--output-variables: expected instance.variable names, got "
+                "--output-variables: expected instance.variable names, got "
                 f"{', '.join(bad) or 'none'}"
             )
-        sc.record = list(options.output_variables)
-        _keep_what_is_recorded(sc)
-    _check_steps(sc)
+        changes.update(_keep_what_is_recorded(scenario, list(options.output_variables)))
+    if not changes:
+        return scenario
     try:
-        check_times(sc)
+        return scenario.replaced(**changes)
     except ScenarioError as exc:
-        raise UsageError(f"run options: {exc}") from None
-    return sc
+        raise UsageError(f"{_given(options)}: {exc}") from None
 
 
-def _keep_what_is_recorded(sc: Scenario) -> None:
-    """After ``--output-variables``: the metrics (and their criteria) and the figure panels
-    that need a signal no longer recorded are left out, not failed (the user chose the
-    columns). What is left out is listed in ``sc.raw["left_out"]``."""
-    recorded = {"time", *(sc.record or [])}
-    kept, dropped = [], []
-    for spec in sc.metrics:
-        needs = {spec.get("signal"), spec.get("reference")} - {None}
-        parts = {spec.get("numerator"), spec.get("denominator")} - {None}  # ratios of metrics
-        if needs <= recorded and not parts & set(dropped):
-            kept.append(spec)
+def _given(options: RunOptions) -> str:
+    """The options given, as typed on the command line (for an error message)."""
+    words = [
+        f"--{name.replace('_', '-')} {value}"
+        for name in ("start_time", "stop_time", "step_size", "algorithm", "output_interval")
+        if (value := getattr(options, name)) is not None
+    ]
+    words += [f"--step {k}={v}" for k, v in options.steps.items()]
+    words += [f"--fmu {k}={v}" for k, v in options.fmus.items()]
+    if options.output_variables is not None:
+        words.append(f"--output-variables {','.join(options.output_variables)}")
+    return ", ".join(words) or "run options"
+
+
+def _keep_what_is_recorded(sc: Scenario, record: list[str]) -> dict[str, Any]:
+    """``--output-variables``: the record, and the metrics (with their criteria) and figure
+    panels that need only recorded signals; the others are left out, not failed (the user
+    chose the columns)."""
+    recorded = {"time", *record}
+    kept, dropped = [], set()
+    for metric in sc.metrics:
+        parts = {metric.numerator, metric.denominator} - {None}  # a ratio of earlier metrics
+        if set(metric.columns) <= recorded and not parts & dropped:
+            kept.append(metric)
         else:
-            dropped.append(spec.get("name"))
-    sc.metrics = kept
-    sc.criteria = [c for c in sc.criteria if c.get("metric") not in dropped]
-    panels = [p for p in sc.plot.get("panels", []) if set(p.get("signals", [])) <= recorded]
-    left_out = [f"metric {name}" for name in dropped]
-    if len(panels) != len(sc.plot.get("panels", [])):
-        left_out.append("figure panels of unrecorded signals")
-        sc.plot = {**sc.plot, "panels": panels}
-    sc.raw = {**sc.raw, "left_out": left_out}
+            dropped.add(metric.name)
+    panels = [p for p in sc.plot.panels if {*p.signals, *p.shared} <= recorded]
+    return {
+        "record": record,
+        "metrics": kept,
+        "criteria": [c for c in sc.criteria if c.metric not in dropped],
+        "plot": sc.plot.model_copy(update={"panels": panels}),
+    }
 
 
 def _fmu_reference(fmu: Any) -> str:
@@ -266,53 +281,11 @@ def _fmu_reference(fmu: Any) -> str:
     return text
 
 
-def _check_steps(sc: Scenario) -> None:
-    for comp in sc.components.values():
-        if comp.step is None:
-            continue
-        ratio = comp.step / sc.step
-        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
-            raise UsageError(
-                f"{sc.where}: component '{comp.name}': step {comp.step} s is not an integer "
-                f"multiple of the base step {sc.step} s"
-            )
-
-
 def load_params_file(path: Path, scenario: Scenario) -> dict[str, Any]:
-    """``--params FILE``: TOML of ``"instance.variable" = value`` (or ``[instance]`` tables)
-    start-value overrides for components of ``scenario``; one-line UsageError otherwise."""
-    import tomllib
+    """``--params FILE``: start values for components of ``scenario`` (see params_file)."""
+    from kneecosim.orchestration.params_file import load_params_file as load
 
-    from kneecosim.orchestration.scenario import toml_error_line
-
-    if not path.is_file():
-        raise UsageError(f"--params {path}: no such file")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise UsageError(f"--params {path}: not a UTF-8 text file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UsageError(f"--params {toml_error_line(path, exc)}") from None
-    flat: dict[str, Any] = {}
-    pending = list(data.items())
-    while pending:
-        key, value = pending.pop(0)
-        if isinstance(value, dict):
-            pending.extend((f"{key}.{k}", v) for k, v in value.items())
-        elif isinstance(value, (bool, int, float, str)):
-            flat[key] = value
-        else:
-            raise UsageError(
-                f"--params {path}: {key}: a start value must be a number, boolean or string"
-            )
-    for key in flat:
-        instance = key.split(".", 1)[0]
-        if "." not in key or instance not in scenario.components:
-            raise UsageError(
-                f"--params {path}: {key}: not 'instance.variable' of a component of "
-                f"{scenario.where} (components: {', '.join(scenario.components)})"
-            )
-    return flat
+    return load(path, scenario)
 
 
 def make_output_folder(out: Path) -> None:
