@@ -195,7 +195,7 @@ def passes(
         return False
     if low is not None and not (value > low if strict else value >= low):
         return False
-    return high is None or (value < high if strict else value <= high)
+    return bool(high is None or (value < high if strict else value <= high))
 
 
 def evaluate_criteria(criteria: list[Criterion], metrics: dict[str, float]) -> list[dict[str, Any]]:

@@ -9,11 +9,14 @@ evaluator as the criteria of ``run``.
 
 from __future__ import annotations
 
+import re
 from typing import TYPE_CHECKING, Literal
 
 from pydantic import Field, model_validator
 
 from kneecosim.orchestration.schema_base import FileModel, PlainName, Real, Value, VariableRef, fail
+
+_ISSUE = re.compile(r"\bissues?\s*#?\d|MODELS\.md", re.IGNORECASE)
 
 if TYPE_CHECKING:
     from kneecosim.orchestration.scenario import Scenario
@@ -68,6 +71,9 @@ class ReportExperiment(FileModel):
     figure: list[PlainName] = Field(default_factory=list, description="runs drawn in its figure")
     labels: dict[str, str] = Field(default_factory=dict, description="legend labels by run")
     comparisons: list[str] = Field(default_factory=list, description="its comparisons (names)")
+    measure: Literal["master_overhead"] | None = Field(
+        None, description="a timing measurement the report makes (not a run)"
+    )
 
 
 class ReportSpec(FileModel):
@@ -91,6 +97,11 @@ class ReportSpec(FileModel):
             for name in run.criteria or []:
                 if name not in criteria:
                     raise fail(f"report.runs[{i}].criteria: no criterion on '{name}'")
+        for i, comp in enumerate(self.comparisons):
+            if _ISSUE.search(comp.source):
+                raise fail(
+                    f"report.comparisons[{i}].source: cite a paper section or docs/physics.md §N"
+                )
         names = [c.name for c in self.comparisons]
         for i, comp in enumerate(self.comparisons):
             if names.count(comp.name) > 1:

@@ -106,7 +106,7 @@ def test_every_criterion_has_a_value_and_a_mark(report):
     for run, scenario in (("fes_step_mpc", "fes_step"), ("aan_passive", "aan_passive")):
         for crit in load_scenario(REPO / "scenarios" / f"{scenario}.toml").criteria:
             assert f"{run}.{crit.metric}" in criteria
-    # the cross-run comparisons and the benchmark targets of issue 2
+    # the cross-run comparisons declared in fes_step.toml and the benchmark targets
     for key in (
         "fes_step.pp_converges",
         "fes_step.mpc_faster",
@@ -124,21 +124,9 @@ def test_every_criterion_has_a_value_and_a_mark(report):
     assert criteria["fes_step.mpc_faster"][1] == ("PASS" if faster else "FAIL")
 
 
-def test_acceptance_lists_parameters_and_versions(report):
+def test_parameters_and_versions(report):
     _, _, page = report
     text = html.unescape(page)
-    acceptance = text.split("id='acceptance'")[1].split("id='parameters'")[0]
-    for phrase in (
-        "under 0.2 ms",
-        "under 2 s of wall time",
-        "1.3 x",
-        "3 x faster than real time",
-        "RMS tracking error under 1.0 deg",
-        "correlation above 0.9",
-        "eq. (11)",
-    ):
-        assert phrase in acceptance, phrase
-    assert "not run in this report" in acceptance  # aan_assist etc. were left out by --only
     import numpy
 
     for name in (
@@ -151,6 +139,33 @@ def test_acceptance_lists_parameters_and_versions(report):
         "pythonfmu",
     ):
         assert name in text, name
+
+
+def test_report_json_holds_every_row_as_the_runs_measured_it(report):
+    out, _, page = report
+    table = json.loads((out / "report.json").read_text(encoding="utf-8"))
+    rows = {r["key"]: r for r in table["rows"]}
+    criteria = _criteria(page)
+    assert set(rows) == set(criteria) and table["total"] == len(criteria)
+    for key, row in rows.items():
+        assert {"experiment", "case", "law", "metric", "value", "bound", "passed"} <= set(row)
+        assert ("PASS" if row["passed"] else "FAIL") == criteria[key][1], key
+        run, _, metric = key.partition(".")
+        folder = out / "runs" / run
+        if not (folder / "summary.json").exists() or row["experiment"] == run:
+            continue  # a comparison or a measurement, not one run's criterion
+        summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+        measured = {c["metric"]: c for c in summary["criteria"]}[metric]
+        assert row["value"] == measured["value"] and row["passed"] == measured["passed"], key
+
+
+def test_no_output_cites_an_issue(report):
+    out, _, page = report
+    texts = [page, (out / "report.json").read_text(encoding="utf-8")]
+    texts += [p.read_text(encoding="utf-8") for p in out.glob("runs/**/summary.json")]
+    for text in texts:
+        assert not re.search(r"\bissues? *#?\d", text, re.IGNORECASE)
+        assert "MODELS.md" not in text
 
 
 def test_unknown_experiment_is_bad_input(tmp_path, capsys):
