@@ -19,6 +19,7 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 
+from kneecosim.orchestration import crash_guard
 from kneecosim.orchestration.loading import Component
 from kneecosim.orchestration.outcome import RunFailure
 
@@ -66,12 +67,15 @@ def write_inputs(comp: Component) -> None:
 
 
 class StepTiming:
-    """What every step closure shares: the watchdog cell, wall time per instance, the timeout."""
+    """What every step closure shares: the watchdog cell, wall time per instance, the timeout,
+    and the crash guard's cell (time and index of the instance being stepped)."""
 
     def __init__(self, watch: list, names: list[str], timeout: float | None) -> None:
         self.watch = watch  # [perf_counter at doStep start or 0.0, instance being stepped]
         self.spent = {name: 0.0 for name in names}
         self.timeout = timeout
+        self.index = {name: float(i) for i, name in enumerate(names)}
+        self.where = crash_guard.STEP_CELL  # read now: a supervised child shares a new one
 
 
 def _overran(name: str, t: float, dw: float, timeout: float) -> RunFailure:
@@ -91,11 +95,14 @@ def step_closure(
     slave, ports, name = comp.slave, comp.ports, comp.name
     h = comp.multiple * base
     watch, spent, timeout, perf = timing.watch, timing.spent, timing.timeout, time.perf_counter
+    where, index, in_master = timing.where, timing.index.get(name, -1.0), crash_guard.IN_MASTER
     fast = slave.raw_fmi2()
     if fast is None:
 
         def generic(t: float) -> None:
             watch[1] = name
+            where[0] = t
+            where[1] = index
             if exchange:
                 write_inputs(comp)
             w0 = watch[0] = perf()
@@ -107,6 +114,7 @@ def step_closure(
                 raise _overran(name, t, dw, timeout)
             if exchange:
                 read_outputs(comp, t + h)
+            where[1] = in_master
 
         return generic
 
@@ -124,6 +132,8 @@ def step_closure(
 
     def fmi2(t: float) -> None:
         watch[1] = name
+        where[0] = t
+        where[1] = index
         if in_groups:
             ports.write_groups(slave)
         if in_values is not None:
@@ -150,6 +160,7 @@ def step_closure(
                 non_finite(comp, t + h)
         if out_groups:
             ports.read_groups(slave)
+        where[1] = in_master
 
     return fmi2
 
@@ -209,10 +220,12 @@ class Jacobi(Algorithm):
         self._steps = [(c, step_closure(c, base, timing, False)) for c in order]
 
     def step(self, k: int, t: float) -> None:
-        watch = self.timing.watch
+        watch, where, index = self.timing.watch, self.timing.where, self.timing.index
         due = [(c, s) for c, s in self._steps if not k % c.multiple]
+        where[0] = t
         for comp, _ in due:
             watch[1] = comp.name
+            where[1] = index[comp.name]
             write_inputs(comp)
         for _, step in due:
             step(t)
@@ -220,7 +233,9 @@ class Jacobi(Algorithm):
         for comp, _ in self._steps:  # outputs pass on when a component's own step ends
             if not (k + 1) % comp.multiple:
                 watch[1] = comp.name
+                where[1] = index[comp.name]
                 read_outputs(comp, end)
+        where[1] = crash_guard.IN_MASTER
 
 
 def make_algorithm(name: str) -> Algorithm:

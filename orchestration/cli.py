@@ -191,6 +191,14 @@ def add_output_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    """``kneecosim run``, in a supervised child process (see ``crash_guard``): a crashing
+    native FMU ends the child, not the command, which then reports the crash (exit 1)."""
+    from kneecosim.orchestration.crash_guard import supervise
+
+    return supervise(lambda: reported(lambda: _run(args), DEBUG))
+
+
+def _run(args: argparse.Namespace) -> int:
     from kneecosim.orchestration.output_formats import OutputFormatError, check_formats
     from kneecosim.orchestration.runner import run_scenario
 
@@ -209,16 +217,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
     overrides = parse_overrides(args.set or [])
     out = Path(args.out) if args.out else Path("runs") / scenario.name
     make_output_folder(out)
-    summary = run_scenario(
-        scenario,
-        out,
-        fmu_resolver(args.build_dir),
-        overrides,
-        progress=not args.quiet and sys.stderr.isatty(),
-        abandon_hung_steps=True,
-        output_format=args.format,
-        figure_formats=figure_formats,
-    )
+    claim_output_folder(out)
+    try:
+        summary = run_scenario(
+            scenario,
+            out,
+            fmu_resolver(args.build_dir),
+            overrides,
+            progress=not args.quiet and sys.stderr.isatty(),
+            abandon_hung_steps=True,
+            output_format=args.format,
+            figure_formats=figure_formats,
+        )
+    finally:
+        from kneecosim.orchestration.run_folder import release_output_folder
+
+        release_output_folder(out)
     status = summary["status"]
     line = f"{scenario.name}: {status} ({summary.get('message', '')}); results in {out}"
     ended_normally = status in ("ok", "terminated")
@@ -247,6 +261,24 @@ def make_output_folder(out: Path) -> None:
         reason = exc.strerror or str(exc)
         where = f" ({exc.filename})" if exc.filename and str(exc.filename) != str(out) else ""
         raise UsageError(f"--out {out}: cannot write the output folder: {reason}{where}") from None
+
+
+def claim_output_folder(out: Path) -> None:
+    """Lock ``out`` for this run (a second run into it: exit 2) and remove what an earlier run
+    left there, so that none of it passes for this run's outputs."""
+    from kneecosim.orchestration.run_folder import (
+        FolderInUse,
+        clear_previous_outputs,
+        lock_output_folder,
+    )
+
+    try:
+        lock_output_folder(out)
+        clear_previous_outputs(out)
+    except FolderInUse as exc:
+        raise UsageError(str(exc)) from None
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot use the output folder: {exc.strerror}") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -287,21 +319,59 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Longest error line printed (characters): a message quoting a huge file is cut in the middle.
+MAX_MESSAGE = 2000
+
+
 def _one_line(text: str) -> str:
-    return " ".join(str(text).split())
+    line = " ".join(str(text).split())
+    if len(line) > MAX_MESSAGE:
+        cut = len(line) - MAX_MESSAGE
+        line = (
+            f"{line[: MAX_MESSAGE * 3 // 4]} [... {cut} characters cut; --debug shows all ...] "
+            f"{line[-MAX_MESSAGE // 4 :]}"
+        )
+    return line
+
+
+def _stop_as_interrupt(signum: int, frame: Any) -> None:
+    """SIGTERM / SIGHUP outside a run's own handling: as Ctrl-C (KeyboardInterrupt)."""
+    raise KeyboardInterrupt
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; never lets a Python traceback out unless ``--debug`` is given."""
+    import signal
+    import threading
+
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     argv = [a for a in argv if a != "--debug"]  # accepted anywhere on the line
     global DEBUG
     DEBUG = debug
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for name in ("SIGTERM", "SIGHUP"):  # handled as Ctrl-C is (issue 13 item 5)
+            if hasattr(signal, name):
+                sig = getattr(signal, name)
+                previous[sig] = signal.signal(sig, _stop_as_interrupt)
     try:
-        parser = build_parser()
-        args = parser.parse_args(argv)
-        return int(args.func(args) or 0)
+        return reported(lambda: _parse_and_dispatch(argv), debug)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _parse_and_dispatch(argv: list[str]) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    return int(args.func(args) or 0)
+
+
+def reported(command: Any, debug: bool) -> int:
+    """``command()``'s exit status; its exceptions as one-line messages and exit statuses."""
+    try:
+        return command()
     except (ScenarioError, UsageError, KeyError) as exc:
         message = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
         print(f"kneecosim: error: {_one_line(message)}", file=sys.stderr)

@@ -8,6 +8,14 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+#: Signals that stop a run cleanly at the next step (a second one, later, interrupts at once).
+STOP_SIGNALS = tuple(
+    getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name)
+)
+#: Seconds within which a second stop signal is the same request (a Ctrl-C reaches both the
+#: crash guard's parent, which passes it on, and the child).
+SAME_REQUEST = 1.0
+
 
 class StepTimeout(Exception):
     """Raised in the main thread by the watchdog when a step overruns simulation.step_timeout.
@@ -20,8 +28,9 @@ class StepTimeout(Exception):
 class RunGuard:
     """Ctrl-C and step-timeout handling around one run (main thread only; else inactive).
 
-    Ctrl-C only sets ``stop[0]``; the loop checks it once per step and ends the run cleanly (a
-    second Ctrl-C raises KeyboardInterrupt at once, e.g. to break a step stuck in Python code).
+    Ctrl-C (or SIGTERM, SIGHUP) only sets ``stop[0]``; the loop checks it once per step and ends
+    the run cleanly (a second one, more than :data:`SAME_REQUEST` later, raises
+    KeyboardInterrupt at once, e.g. to break a step stuck in Python code).
     With a timeout, the loop writes the wall-clock start of each doStep and its instance into
     ``watch``; a watchdog thread polls it and, once a step overruns, sends SIGALRM to the main
     thread, whose handler raises :class:`StepTimeout` in whatever Python code runs there (the
@@ -32,6 +41,8 @@ class RunGuard:
     def __init__(self, timeout: float | None) -> None:
         self.timeout = timeout
         self.stop = [False]
+        self.stop_signal = "SIGINT"  # what set stop[0]: SIGINT (Ctrl-C), SIGTERM or SIGHUP
+        self._stopped_at = 0.0
         self.watch: list[Any] = [0.0, None]  # [perf_counter at doStep start or 0.0, instance]
         self.timed_out: tuple[str, float] | None = None  # (instance, overrun) once fired
         self._fired_for = 0.0
@@ -42,7 +53,8 @@ class RunGuard:
     def start(self, hang_result: Callable[[], Any], on_hang: Any) -> None:
         if threading.current_thread() is not threading.main_thread():
             return
-        self._previous[signal.SIGINT] = signal.signal(signal.SIGINT, self._on_sigint)
+        for sig in STOP_SIGNALS:
+            self._previous[sig] = signal.signal(sig, self._on_stop_signal)
         if self.timeout is None or not hasattr(signal, "pthread_kill"):
             return
         self._previous[signal.SIGALRM] = signal.signal(signal.SIGALRM, self._on_alarm)
@@ -62,10 +74,15 @@ class RunGuard:
             signal.signal(sig, handler)
         self._previous.clear()
 
-    def _on_sigint(self, signum: int, frame: Any) -> None:
+    def _on_stop_signal(self, signum: int, frame: Any) -> None:
+        now = time.monotonic()
         if self.stop[0]:
+            if now - self._stopped_at < SAME_REQUEST:  # the terminal's and the supervisor's
+                return
             raise KeyboardInterrupt
         self.stop[0] = True
+        self._stopped_at = now
+        self.stop_signal = signal.Signals(signum).name
 
     def _on_alarm(self, signum: int, frame: Any) -> None:
         started = self.watch[0]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import traceback
 from dataclasses import dataclass, field
 from typing import Any
@@ -75,9 +76,11 @@ def failure_result(
         )
     elif guard.stop[0] or isinstance(exc, KeyboardInterrupt):
         inside = current if current in logs else None  # a step was cut short
+        by = getattr(guard, "stop_signal", "SIGINT")
+        cause = "the user (Ctrl-C)" if by == "SIGINT" else by
         return RunResult(
             "interrupted",
-            f"interrupted by the user (Ctrl-C) at t={t:.6g} s"
+            f"interrupted by {cause} at t={t:.6g} s"
             + (f", in a step of instance '{inside}'" if inside else ""),
             t,
             wall,
@@ -90,6 +93,9 @@ def failure_result(
         )
     elif isinstance(exc, RunFailure):
         kind, reason = exc.kind, exc.reason
+    elif isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
+        kind, reason = "disk-full", exc.strerror or str(exc)  # results.csv: whole rows kept
+        instance = None
     elif isinstance(exc, FmiError):
         kind = STATUS_NAMES.get(exc.status, str(exc.status)).lower()
         reason = f"{exc.call} returned {STATUS_NAMES.get(exc.status, exc.status)}"
@@ -98,7 +104,8 @@ def failure_result(
         kind = "exception"
         reason = f"{type(exc).__name__}: {exc}"
         tb = "".join(traceback.format_exception(exc))
-    message = " ".join(f"instance '{instance}' at t={when:.6g} s: {reason}".split())
+    place = f"instance '{instance}' at t={when:.6g} s" if instance else f"at t={when:.6g} s"
+    message = " ".join(f"{place}: {reason}".split())
     return RunResult(
         "failed",
         message,

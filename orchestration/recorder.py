@@ -10,46 +10,70 @@ import csv
 import io
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 
+class RecordingError(OSError):
+    """results.csv could not take another row (a full disk, a file-size limit): the run stops
+    there, with the whole rows written so far."""
+
+
 class Recorder:
     """Writes ``time`` then one ``instance.variable`` column per recorded variable (SI units).
 
-    Each row is written with one ``write`` call and flushed in blocks, so the file holds whole
-    rows whatever stops the run; :meth:`close` flushes the rest.
+    Each row goes to the file with one unbuffered ``write`` (about 0.5 us more than a buffered
+    one), so whatever ends the process, even a crash inside an FMU, the file holds every row
+    recorded before it. A write that fails (ENOSPC, EFBIG) is cut back to the last whole row and
+    raised as :class:`RecordingError`.
     """
 
     def __init__(self, path: Path | None, names: list[str], flush_every: int = 500) -> None:
         self.names = ["time", *names]
         self.rows: list[list[float]] = []
-        self._file = None
+        self.path = path
+        self._fd: int | None = None
+        self._size = 0  # bytes of whole rows in the file
         self._text = False
-        self._flush_every = flush_every
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = open(path, "w", encoding="utf-8", newline="\n")  # noqa: SIM115
-            self._file.write(",".join(self.names) + "\n")
+            self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+            self._write((",".join(self.names) + "\n").encode())
+
+    def _write(self, data: bytes) -> None:
+        fd = self._fd
+        try:
+            done = os.write(fd, data)
+            while done < len(data):  # a short write: the rest, or the error that stopped it
+                done += os.write(fd, data[done:])
+        except OSError as exc:
+            try:
+                os.ftruncate(fd, self._size)  # no partial row
+            except OSError:
+                pass
+            raise RecordingError(
+                exc.errno,
+                f"cannot write {self.path}: {exc.strerror} (after {len(self.rows) - 1} whole rows)",
+            ) from None
+        self._size += len(data)
 
     def __call__(self, row: list) -> None:
         if not self.rows:
             self._text = any(isinstance(v, str) for v in row)
-        self.rows.append(row)
-        if self._file is not None:
+        if self._fd is not None:
             if self._text:
-                self._file.write(_text_row(row))
+                self._write(_text_row(row).encode())
             else:
-                self._file.write(",".join(map(repr, row)) + "\n")
-            if len(self.rows) % self._flush_every == 0:
-                self._file.flush()
+                self._write((",".join(map(repr, row)) + "\n").encode())
+        self.rows.append(row)
 
     def close(self) -> None:
-        if self._file is not None:
-            self._file.close()
-            self._file = None
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
 
     def arrays(self) -> dict[str, np.ndarray]:
         """One array per column: float, except String columns (object) and integers a float
@@ -108,5 +132,17 @@ def _clean(value: Any) -> Any:
 
 
 def write_summary(path: Path, summary: dict[str, Any]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(_clean(summary), indent=2, default=str) + "\n")
+    """summary.json, best effort: a full disk gets a warning on stderr, not an internal error
+    (the run's exit status says what happened)."""
+    text = json.dumps(_clean(summary), indent=2, default=str) + "\n"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    except OSError as exc:
+        import sys
+
+        print(
+            f"kneecosim: warning: cannot write {path}: {exc.strerror or exc}",
+            file=sys.stderr,
+            flush=True,
+        )

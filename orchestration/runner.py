@@ -10,6 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from kneecosim.orchestration import crash_guard
 from kneecosim.orchestration.master import FmuResolver, RunResult, System
 from kneecosim.orchestration.metrics import (
     KINDS,
@@ -125,6 +126,7 @@ def _abandon(
             for fmu in system.files:
                 fmu.cleanup()
         finally:
+            crash_guard.report_exit(1)  # an exit on purpose, not a crash
             os._exit(1)  # the stuck step cannot be freed; the process ends with it
 
     return on_hang
@@ -170,6 +172,7 @@ def run_single(
         check_metric_declarations(scenario, system.recorded_names)
         streamed = out_dir / "results.csv" if out_dir and output_format == "csv" else None
         recorder = Recorder(streamed, system.recorded_names)
+        crash_guard.announce_run(scenario, out_dir, recorder.names, list(system.components))
     except BaseException:
         system.free()
         raise
@@ -186,6 +189,8 @@ def run_single(
         try:
             if out_dir is not None:  # whatever ended the run: the rows recorded and their units
                 _write_outputs(out_dir, recorder, system, output_format)
+        except OSError as exc:  # a full disk: the rows streamed so far stay; say what is missing
+            warn(f"cannot write the outputs in {out_dir}: {exc.strerror or exc}")
         finally:
             system.free()
     data = recorder.arrays()
@@ -203,6 +208,7 @@ def run_single(
             summary["metrics_error"] = str(metric_error)
     if out_dir is not None:
         write_summary(out_dir / "summary.json", summary)
+        crash_guard.announce_done(out_dir)
     if metric_error is not None:
         raise metric_error
     return summary, data

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from kneecosim.orchestration.algorithm import Algorithm, StepTiming, make_algorithm, read_outputs
+from kneecosim.orchestration.crash_guard import IN_EVENT
 from kneecosim.orchestration.fmi import FmuFile, TerminationRequest
 from kneecosim.orchestration.guard import RunGuard
 from kneecosim.orchestration.loading import Component, FmuResolver, load_components
@@ -200,6 +201,7 @@ class System:
         """The stepping loop (the hot path); the request of an FMU that ended the run, if any."""
         start, base = self.scenario.start_time, self.scenario.step
         step, watch, stop = algorithm.step, guard.watch, guard.stop
+        where = algorithm.timing.where
         calls = [(o.every, o.stepped) for o in observers]
         next_change = min((m.next_time() for m in manipulators), default=math.inf)
         k = self._k
@@ -209,6 +211,7 @@ class System:
                 raise KeyboardInterrupt
             if t >= next_change:
                 watch[1] = "event"
+                where[0], where[1] = t, IN_EVENT
                 next_change = min(
                     m.apply(t) if t >= m.next_time() else m.next_time() for m in manipulators
                 )
