@@ -172,7 +172,7 @@ def scenario_info(path: Path) -> dict[str, Any]:
         ],
         "connections": [f"{c.source} -> {c.target}" for c in sc.connections],
         "record": list(sc.record or []),
-        "cases": [{"name": c.name, "label": c.label, "set": dict(c.set)} for c in sc.cases],
+        "cases": [{"name": c.name, "label": c.display, "set": dict(c.set)} for c in sc.cases],
     }
 
 
