@@ -52,6 +52,7 @@ TWINS: dict[str, Twin] = {
         Twin("StimulatorC", "Stimulator", "stimulator_c.c"),
         Twin("ReferenceC", "Reference", "reference_c.c"),
         Twin("DemarQuadricepsC", "DemarQuadriceps", "demar_quadriceps_c.c"),
+        Twin("OrthosisControllerC", "OrthosisController", "orthosis_controller_c.c"),
     )
 }
 

@@ -215,12 +215,65 @@ def test_demar_quadriceps_twin_refuses_what_the_python_fmu_refuses(pair, case):
     assert reason and refusal(c, DEMAR_BAD[case]) == reason
 
 
+# -- OrthosisControllerC -------------------------------------------------------------------------
+def orthosis_inputs(seed: int, n: int, nan_every: int = 0):
+    """Random knee states and references around 70 deg, random wearer torques."""
+    r = [
+        random_sequence(seed + i, n, lo, hi)
+        for i, (lo, hi) in enumerate(
+            [(0.6, 1.6), (-4, 4), (0.6, 1.6), (-2, 2), (-20, 20), (-15, 15), (-3, 3)]
+        )
+    ]
+    names = ("phi", "dphi", "phi_ref", "dphi_ref", "ddphi_ref", "tau_h", "tau_hd")
+
+    def inputs(k: int, t: float) -> dict[str, float]:
+        values = {name: float(x[k]) for name, x in zip(names, r)}
+        if nan_every and k % nan_every == nan_every - 1:
+            values["tau_h"] = math.nan
+        return values
+
+    return inputs
+
+
+ORTHOSIS_CASES = {
+    "default": {},
+    "raw derivative, strong gains": {"tau_derivative": 0.0, "K1": 40.0, "K2": 3.0, "Kd": 5.0},
+    "tight limit": {"tau_max": 2.0},
+}
+
+
+@pytest.mark.parametrize("case", sorted(ORTHOSIS_CASES))
+def test_orthosis_controller_twin(pair, case):
+    py, c = pair("OrthosisControllerC")
+    params = ORTHOSIS_CASES[case]
+    steps = steps_mixed(500)
+    inputs = orthosis_inputs(3, len(steps), nan_every=61)
+    a, _ = assert_twins_agree(py, c, params, inputs, steps, 0.0)
+    fault = a.rows[:, a.names.index("fault")]
+    assert 0 < fault.sum() < len(fault) / 10  # the NaN inputs, and only those, are faults
+    assert_rollback_is_exact(py, c, params, inputs, steps)
+
+
+ORTHOSIS_BAD = {
+    "tau_max": {"tau_max": 0.0},
+    "negative effort gain": {"K2": -1.0, "tau_h": 1.0},
+}
+
+
+@pytest.mark.parametrize("case", sorted(ORTHOSIS_BAD))
+def test_orthosis_controller_twin_refuses_what_the_python_fmu_refuses(pair, case):
+    py, c = pair("OrthosisControllerC")
+    reason = refusal(py, ORTHOSIS_BAD[case])
+    assert reason and refusal(c, ORTHOSIS_BAD[case]) == reason
+
+
 # -- no Python in the host -----------------------------------------------------------------------
 #: Real start values for the C host run (it sets Reals only): inputs that make each block work.
 HOST_SETS = {
     "StimulatorC": {"alpha_after": 0.4, "t_on": 0.05},
     "ReferenceC": {"initial": 1.4, "final": 0.9, "t_start": 0.02},
     "DemarQuadricepsC": {"pulse_width": 3e-4, "dphi": 0.5},
+    "OrthosisControllerC": {"phi": 1.0, "tau_h": 2.0, "tau_hd": 0.5},
 }
 
 
