@@ -269,6 +269,13 @@ def run_sweep(
     centers = _centers(spec, base, variables)
     cases = expand_cases(spec, centers)
     metric_columns = _metric_columns(spec, base)
+    for key in ("metrics", "labels"):
+        unknown = [m for m in getattr(spec.figure, key) or [] if m not in metric_columns]
+        if unknown:
+            raise ScenarioError(
+                f"{spec.path}: figure.{key}: no metric {', '.join(unknown)} "
+                f"(metrics: {', '.join(metric_columns)})"
+            )
     signal, scale, ylabel, reference = _figure_signal(spec, base)
     for name in (signal, reference):
         instance, _, var = (name or "").partition(".")
@@ -360,6 +367,8 @@ def run_sweep(
             reference=reference,
             percentiles=tuple(spec.figure.percentiles),
             metrics=list(spec.figure.metrics or metric_columns),
+            metric_labels=spec.figure.labels,
+            signal_label=spec.figure.label,
             title=f"{spec.name}: {len(cases)} runs",
         )
     return SweepReport(

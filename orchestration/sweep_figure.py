@@ -40,6 +40,8 @@ def plot_sweep(
     percentiles: tuple[float, float],
     metrics: list[str],
     title: str,
+    metric_labels: dict[str, str] | None = None,
+    signal_label: str | None = None,
 ) -> Path:
     """Envelope (min/max, percentile band, median) of ``signal`` over the successful runs, one
     colour per grid point (up to 6, else all together), and a histogram of each metric."""
@@ -97,7 +99,8 @@ def plot_sweep(
         ax.plot(ref_data[0], ref_data[1] * scale, "k--", lw=1.0, label=reference)
     ax.set_xlabel("time (s)")
     ax.set_ylabel(ylabel)
-    ax.set_title(f"{signal}: min/max (light), percentile band, median", fontsize=10)
+    shown = signal_label or signal
+    ax.set_title(f"{shown} ({signal}): min/max (light), percentile band, median", fontsize=10)
     ax.grid(True, alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8, loc="best")
@@ -122,7 +125,10 @@ def plot_sweep(
                 hax.legend(fontsize=7)
         else:
             hax.text(0.5, 0.5, "no finite value", ha="center", va="center", transform=hax.transAxes)
-        hax.set_title(metric + (f" ({hidden} not finite)" if hidden else ""), fontsize=9)
+        name = (metric_labels or {}).get(metric, metric.replace("_", " "))
+        hax.set_title(name + (f" ({hidden} not finite)" if hidden else ""), fontsize=9)
+        hax.set_xlabel(name, fontsize=8)
+        hax.set_ylabel("runs", fontsize=8)
         hax.tick_params(labelsize=8)
         hax.grid(True, alpha=0.3)
     failed = sum(r[status] == "failed" for r in rows)

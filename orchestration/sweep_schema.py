@@ -138,6 +138,12 @@ class SweepFigure(FileModel):
     reference: VariableRef | None = None
     percentiles: Annotated[list[Real], Field(min_length=2, max_length=2)] = [5.0, 95.0]
     metrics: list[str] | None = Field(None, description="metrics shown (default: all)")
+    label: str | None = Field(None, description="readable name of the signal, e.g. knee angle")
+    labels: dict[str, str] = Field(
+        default_factory=dict,
+        description="readable name with its unit of each metric shown, e.g. "
+        '`settling_time = "settling time after the step (s)"`',
+    )
 
     @model_validator(mode="after")
     def _ordered(self) -> SweepFigure:

@@ -361,3 +361,51 @@ def test_process_isolation_gives_the_same_results(tmp_path, cluster, knee_fmu):
     b = run_sweep(process, tmp_path / "p" / "out", scheduler=cluster.scheduler_address)
     assert a.ok == b.ok == 2
     assert (a.out / "runs.csv").read_bytes() == (b.out / "runs.csv").read_bytes()
+
+
+def test_sweep_figure_has_readable_names_units_and_y_labels(tmp_path, monkeypatch):
+    """Histograms titled by the sweep file's labels (with units), y axes labelled (issue 12)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    from kneecosim.orchestration.sweep_figure import plot_sweep
+
+    drawn = []
+    monkeypatch.setattr(Figure, "savefig", lambda self, *a, **k: drawn.append(self))
+    header = ["run_id", "sample", "status", "reason", "settling_time", "peak_torque_Nm"]
+    rows = []
+    for i in range(4):
+        folder = tmp_path / f"{i:04d}"
+        folder.mkdir()
+        (folder / "results.csv").write_text(f"time,knee.phi\n0.0,1.5\n1.0,{1.0 + 0.1 * i}\n")
+        rows.append([f"{i:04d}", str(i), "ok", "", repr(0.5 + i), repr(10.0 + i)])
+    labels = {"settling_time": "settling time after the step (s)"}
+    with pytest.raises(FileNotFoundError):  # savefig is captured: no file to rename
+        plot_sweep(
+            tmp_path / "sweep.png", tmp_path, header, rows, [""] * 4, signal="knee.phi",
+            scale=57.3, ylabel="knee angle (deg)", reference=None, percentiles=(5.0, 95.0),
+            metrics=["settling_time", "peak_torque_Nm"], title="t", metric_labels=labels,
+            signal_label="knee angle",
+        )  # fmt: skip
+    (fig,) = drawn
+    envelope, *hists = fig.axes
+    assert envelope.get_ylabel() == "knee angle (deg)" and "knee angle" in envelope.get_title()
+    assert hists[0].get_title() == "settling time after the step (s)"
+    assert hists[1].get_title() == "peak torque Nm"  # no label given: the name, readable
+    assert all(h.get_ylabel() == "runs" and h.get_xlabel() for h in hists)
+
+
+def test_the_shipped_sweep_labels_every_metric_it_draws():
+    spec = load_sweep(ROOT / "sweeps" / "fes_patients.toml")
+    assert spec.figure.metrics and set(spec.figure.metrics) == set(spec.figure.labels)
+    assert all("(" in label and label.endswith(")") for label in spec.figure.labels.values())
+
+
+def test_figure_labels_of_unknown_metrics_exit_2_before_any_run(tmp_path, knee_fmu):
+    body = SWEEP.format(samples=2, seed=1, extra="") + '\n[figure]\nlabels = { nope = "x (s)" }\n'
+    spec = write_sweep(tmp_path, knee_fmu, body=body)
+    with pytest.raises(ScenarioError, match="figure.labels: no metric nope"):
+        run_sweep(spec, tmp_path / "out")
+    assert not (tmp_path / "out" / "runs.csv").exists()
