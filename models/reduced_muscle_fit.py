@@ -9,7 +9,9 @@ fits only (docs/identification.md):
   the EMG is normalised to the recording's own maximum, so a gain is the product of the muscles'
   strength and the unknown fraction of MVC that maximum was: a scale, not a muscle property;
 - ``l_s_t_factor``, ``l_o_m_factor``: one factor on every tendon slack and optimal fibre length,
-  shared by all 8 muscles (where on the force-length curve the knee's range falls).
+  shared by all 8 muscles (where on the force-length curve the knee's range falls);
+- ``v_max_factor``: one factor on [AAN]'s v_max = 10 l_o_m/s, shared (how strongly the speed of
+  shortening or lengthening changes the force, eq. (7)).
 
 ``fit_single_gain`` fits one factor on the whole literature set (linear least squares): the
 literature set normalised to the recording, labelled as such.
@@ -34,10 +36,17 @@ from kneecosim.models.geometry import KneeMuscleGeometry
 from kneecosim.models.muscle_identification import MUSCLE_GROUPS, muscle_torque_series
 from kneecosim.models.parameters import HillMuscleParams
 
-REDUCED_PARAMETERS = ("gain_extensors", "gain_flexors", "l_s_t_factor", "l_o_m_factor")
+REDUCED_PARAMETERS = (
+    "gain_extensors",
+    "gain_flexors",
+    "l_s_t_factor",
+    "l_o_m_factor",
+    "v_max_factor",
+)
 # Bounds (chosen): gains from 1e-4 (a silent group) to 3 x the literature F_max; lengths within
 # the step II bounds of ``IdentificationSettings.muscle_bounds`` (0.7-1.4).
-REDUCED_BOUNDS = ((1e-4, 3.0), (1e-4, 3.0), (0.7, 1.4), (0.7, 1.4))
+REDUCED_BOUNDS = ((1e-4, 3.0), (1e-4, 3.0), (0.7, 1.4), (0.7, 1.4), (0.5, 8.0))
+START = (0.1, 0.1, 1.0, 1.0, 1.0)
 IDENTIFIED_RELATIVE_SE = 0.5  # chosen: a factor known to better than +-50 % (1 s.e.)
 
 
@@ -79,14 +88,16 @@ class ReducedFitResult:
 
 
 def apply_factors(start: HillMuscleParams, values: Sequence[float], label: str) -> HillMuscleParams:
-    """``start`` with F_max of each group x its gain and every l_s_t, l_o_m x the shared factor."""
-    g_ext, g_flex, k_lst, k_lom = (float(v) for v in values)
+    """``start`` with F_max of each group x its gain, every l_s_t, l_o_m and v_max x the shared
+    factors (order ``REDUCED_PARAMETERS``)."""
+    g_ext, g_flex, k_lst, k_lom, k_v = (float(v) for v in values)
     ext = set(MUSCLE_GROUPS["extensors"])
     return replace(
         start,
         F_max=tuple(f * (g_ext if j in ext else g_flex) for j, f in enumerate(start.F_max)),
         l_s_t=tuple(v * k_lst for v in start.l_s_t),
         l_o_m=tuple(v * k_lom for v in start.l_o_m),
+        v_max_factor=start.v_max_factor * k_v,
         label=label,
     )
 
@@ -100,12 +111,13 @@ def fit_reduced(
     segments: Sequence[FitSegment],
     start: HillMuscleParams,
     lags: int,
-    x0: Sequence[float] = (0.1, 0.1, 1.0, 1.0),
+    x0: Sequence[float] = START,
     label: str = "reduced step II fit",
     fixed: dict[str, float] | None = None,
 ) -> ReducedFitResult:
     """Least squares (trust-region reflective, bounded) of the factors not in ``fixed`` on all
-    segments; started from gains 0.02 and from ``x0``, the lower cost kept."""
+    segments; started from gains 0.02 (other factors ``x0``) and from ``x0``, the lower cost
+    kept."""
     fixed = dict(fixed or {})
     free = [k for k, n in enumerate(REDUCED_PARAMETERS) if n not in fixed]
     target = np.concatenate([s.tau for s in segments])
@@ -126,7 +138,7 @@ def fit_reduced(
         return np.concatenate([_model(start, x, s) for s in segments]) - target
 
     best = None
-    for first in (np.array([0.02, 0.02, x0[2], x0[3]]), np.asarray(x0, dtype=float)):
+    for first in (np.r_[0.02, 0.02, x0[2:]], np.asarray(x0, dtype=float)):
         z0 = np.clip(first[free], lo[free], hi[free])
         sol = optimize.least_squares(
             residual, z0, bounds=(lo[free], hi[free]), x_scale="jac", method="trf"
@@ -159,13 +171,14 @@ def identify_reduced(
     segments: Sequence[FitSegment],
     start: HillMuscleParams,
     lags: int,
-    x0: Sequence[float] = (0.1, 0.1, 1.0, 1.0),
+    x0: Sequence[float] = START,
     label: str = "reduced step II fit",
 ) -> ReducedFitResult:
     """``fit_reduced`` on all four factors, then pruned and refitted: a gain at its lower bound
-    is fixed there (a group this recording does not exercise); then, while a free length
-    factor's relative standard error exceeds ``IDENTIFIED_RELATIVE_SE``, the worst one is fixed
-    at 1 (the literature lengths). Gains are never fixed otherwise (they are the scale); a weak
+    is fixed there (a group this recording does not exercise); then, while a free shared
+    factor's relative standard error exceeds ``IDENTIFIED_RELATIVE_SE``, one of those is fixed at
+    1 (the literature value): the one whose fixing lowers the fit half's R^2 least (backward
+    elimination). Gains are never fixed otherwise (they are the scale); a weak
     one is reported as not identified. The result says which were fixed."""
     fit = fit_reduced(segments, start, lags, x0, label)
     silent = {
@@ -180,15 +193,22 @@ def identify_reduced(
         fit = fit_reduced(segments, start, lags, fit.values, label, fixed)
     while True:
         weak = [
-            (se, name)
+            name
             for name, se in zip(fit.names, fit.relative_std, strict=True)
-            if name.endswith("factor") and name not in fixed and not se <= IDENTIFIED_RELATIVE_SE
+            if not name.startswith("gain")
+            and name not in fixed
+            and not se <= IDENTIFIED_RELATIVE_SE
         ]
         if not weak:
             return fit
-        name = max(weak, key=lambda item: (math.isnan(item[0]), item[0]))[1]
-        fixed[name] = 1.0
-        fit = fit_reduced(segments, start, lags, fit.values, label, fixed)
+        # backward elimination: fix the weak factor whose loss costs the fit half least
+        trials = [
+            fit_reduced(segments, start, lags, fit.values, label, fixed | {name: 1.0})
+            for name in weak
+        ]
+        k = int(np.argmax([t.r2_train for t in trials]))
+        fixed[weak[k]] = 1.0
+        fit = trials[k]
 
 
 def fit_single_gain(segments: Sequence[FitSegment], start: HillMuscleParams) -> tuple[float, float]:

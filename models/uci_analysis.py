@@ -300,7 +300,9 @@ def analyse_half(
     fit_seg = [segment(prep, train, act, step)]
 
     gain, gain_se = fit_single_gain(fit_seg, start)
-    literature_scaled = apply_factors(start, (gain, gain, 1.0, 1.0), f"{start.label} x {gain:.3g}")
+    literature_scaled = apply_factors(
+        start, (gain, gain, 1.0, 1.0, 1.0), f"{start.label} x {gain:.3g}"
+    )
     reduced = identify_reduced(fit_seg, start, lags, label=f"reduced step II fit ({fit_half} half)")
     full = ident.identify_muscles(
         fs,

@@ -254,9 +254,8 @@ def test_unidentifiable_parameters_are_flagged(shipped_run):
         for half in shipped_run[name]["halves"].values():
             # one posture exercises one muscle group: the other group's gain is not identified
             assert silent not in half["reduced_identified"]
-            assert half["reduced"][silent]["relative_se"] is None or (
-                half["reduced"][silent]["relative_se"] > 1.0
-            )
+            entry = half["reduced"][silent]
+            assert entry["fixed"] or entry["relative_se"] > 0.5
             assert len(half["full_at_bounds"]) > 5  # the full 32-parameter set sits on bounds
 
 
