@@ -33,7 +33,13 @@ from kneecosim.fmus.native_fmu import (
 #: Longest String parameter a twin holds (bytes, terminating NUL included).
 STRING_CAP = 4096
 #: Shared C files every twin is compiled with.
-RUNTIME_FILES = ("twin_fmi2.h", "twin_pymath.h", "demar_model.h")
+RUNTIME_FILES = (
+    "twin_fmi2.h",
+    "twin_pymath.h",
+    "demar_model.h",
+    "hill_model.h",
+    "emg_model.h",
+)
 
 
 @dataclass(frozen=True)
@@ -53,6 +59,7 @@ TWINS: dict[str, Twin] = {
         Twin("ReferenceC", "Reference", "reference_c.c"),
         Twin("DemarQuadricepsC", "DemarQuadriceps", "demar_quadriceps_c.c"),
         Twin("OrthosisControllerC", "OrthosisController", "orthosis_controller_c.c"),
+        Twin("EmgTorqueEstimatorC", "EmgTorqueEstimator", "emg_torque_estimator_c.c"),
     )
 }
 
@@ -144,7 +151,16 @@ def source_digest(twin: Twin, adapter: type) -> str:
     for name in RUNTIME_FILES:
         digest.update(native_source(name))
     digest.update(variables_header(adapter, twin.name, "").encode())
+    digest.update(data_header(twin).encode())
     return digest.hexdigest()
+
+
+def data_header(twin: Twin) -> str:
+    """The twin's generated model constants (kneecosim.fmus.native_data), "" if it has none."""
+    from kneecosim.fmus.native_data import DATA
+
+    make = DATA.get(twin.name)
+    return make() if make is not None else ""
 
 
 def build_twin_fmu(name: str, adapter: type, fmu_path: Path) -> Path:
@@ -159,6 +175,11 @@ def build_twin_fmu(name: str, adapter: type, fmu_path: Path) -> Path:
             files.append(work / filename)
         header = work / f"{Path(twin.source).stem}_vars.h"
         header.write_text(variables_header(adapter, name, guid))
+        generated = [header]
+        data = data_header(twin)
+        if data:
+            generated.append(work / f"{Path(twin.source).stem}_data.h")
+            generated[-1].write_text(data)
         library = compile_shared(
             [work / twin.source], work / f"{name}{shared_library_suffix()}", include_dirs=[work]
         )
@@ -167,5 +188,5 @@ def build_twin_fmu(name: str, adapter: type, fmu_path: Path) -> Path:
             native_model_description(adapter, name, guid),
             library,
             name,
-            sources=[*files, header],
+            sources=[*files, *generated],
         )

@@ -267,6 +267,68 @@ def test_orthosis_controller_twin_refuses_what_the_python_fmu_refuses(pair, case
     assert reason and refusal(c, ORTHOSIS_BAD[case]) == reason
 
 
+# -- EmgTorqueEstimatorC -------------------------------------------------------------------------
+def emg_inputs(seed: int, n: int, nan_every: int = 0):
+    """Bursts of random raw EMG on four channels (0.02 .. 1.5 mV rms), a knee angle sweeping
+    0..120 deg and beyond, random velocities; NaN samples every ``nan_every`` steps."""
+    rng = np.random.default_rng(seed)
+    level = 0.02 + 1.5 * (np.sin(np.arange(n)[:, None] * 0.01 + np.arange(4)) > 0.3)
+    emg = rng.standard_normal((n, 4)) * level
+    phi = 1.1 + 1.2 * np.sin(np.arange(n) * 0.013)
+    dphi = rng.uniform(-20.0, 20.0, n)
+
+    def inputs(k: int, t: float) -> dict[str, float]:
+        values = {f"emg_{i + 1}": float(emg[k, i]) for i in range(4)}
+        values.update(phi=float(phi[k]), dphi=float(dphi[k]))
+        if nan_every and k % nan_every == nan_every - 1:
+            values.update(emg_2=math.nan, phi=math.nan)
+        return values
+
+    return inputs
+
+
+ESTIMATOR_CASES = {
+    "identified, seated": {},
+    "literature, hip straight": {"muscle_set": "literature", "geometry": "hip_straight"},
+    "three channels, overrides": {
+        "channel_map": " 0; 2,2 ,2,1,1,1,+1",
+        "l_o_m_RF": 0.09,
+        "F_max_ST": 500.0,
+        "S_c_BS": 1.2,
+        "mvc_1": 0.4,
+        "rest_3": 0.05,
+    },
+}
+
+
+@pytest.mark.parametrize("case", sorted(ESTIMATOR_CASES))
+def test_emg_torque_estimator_twin(pair, case):
+    py, c = pair("EmgTorqueEstimatorC")
+    params = ESTIMATOR_CASES[case]
+    steps = steps_mixed(800)
+    inputs = emg_inputs(11, len(steps), nan_every=101)
+    a, _ = assert_twins_agree(py, c, params, inputs, steps, 0.0)
+    assert np.abs(a.rows[:, a.names.index("tau_h")]).max() > 1.0  # the muscles pull
+    assert_rollback_is_exact(py, c, params, inputs, steps)
+
+
+ESTIMATOR_BAD = {
+    "muscle_set": {"muscle_set": "athlete"},
+    "geometry": {"geometry": "standing"},
+    "channel_map count": {"channel_map": "0,1,2"},
+    "channel_map number": {"channel_map": "0,1,x,1,2,2,3,3"},
+    "channel_map range": {"channel_map": "0,1,1,1,2,2,3,4"},
+    "levels": {"mvc_2": 0.1, "rest_2": 0.1},
+}
+
+
+@pytest.mark.parametrize("case", sorted(ESTIMATOR_BAD))
+def test_emg_torque_estimator_twin_refuses_what_the_python_fmu_refuses(pair, case):
+    py, c = pair("EmgTorqueEstimatorC")
+    reason = refusal(py, ESTIMATOR_BAD[case])
+    assert reason and refusal(c, ESTIMATOR_BAD[case]) == reason
+
+
 # -- no Python in the host -----------------------------------------------------------------------
 #: Real start values for the C host run (it sets Reals only): inputs that make each block work.
 HOST_SETS = {
@@ -274,6 +336,7 @@ HOST_SETS = {
     "ReferenceC": {"initial": 1.4, "final": 0.9, "t_start": 0.02},
     "DemarQuadricepsC": {"pulse_width": 3e-4, "dphi": 0.5},
     "OrthosisControllerC": {"phi": 1.0, "tau_h": 2.0, "tau_hd": 0.5},
+    "EmgTorqueEstimatorC": {"emg_1": 0.3, "emg_3": -0.2, "dphi": 0.4},
 }
 
 
