@@ -1,0 +1,211 @@
+"""[AAN] experiments: what the paper states beside what our runs measured (and eq. (11))."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from kneecosim.tools.report.checks import Check, Row, check, fmt
+from kneecosim.tools.report.run import Results
+
+DEG = 180.0 / math.pi
+
+
+def _metrics(r: Results, run: str, case: str | None = None):
+    """A run's (or case's) scenario metric by name; None when not measured."""
+    return lambda name: r.metric(run, name, case)
+
+
+def _aan_passive(r: Results) -> tuple[list[Row], list[Check]]:
+    m = _metrics(r, "aan_passive")
+    rows = [
+        Row(
+            "tracking, passive wearer",
+            "RMS error 0.7 deg",
+            f"{fmt(m('rms_error_deg'), 'deg')} (after the first 2 s)",
+            "bound (chosen): 1.0 deg",
+            "aan_passive.rms*",
+        ),
+        Row(
+            "orthosis torque, passive wearer",
+            "up to 32 N m",
+            f"up to {fmt(m('peak_tau_e'), 'N m')} (after the first 2 s)",
+            "same Table I knee; the paper's subject is a person, ours a model (gravity, "
+            "passive muscles), so no agreed bound",
+        ),
+    ]
+    return rows, []
+
+
+def _aan_assist(r: Results) -> tuple[list[Row], list[Check]]:
+    m = _metrics(r, "aan_assist")
+    run = r.case("aan_assist")
+    rtf = run.real_time_factor if run is not None and run.status == "ok" else None
+    checks = [
+        check(
+            "aan_assist.real_time_factor",
+            "aan_assist (49 s at 1 kHz) real-time factor (simulated s per wall s)",
+            "benchmark target (chosen)",
+            rtf,
+            lo=3.0,
+        )
+    ]
+    rows = [
+        Row(
+            "passive windows (0-12 s, 25-32 s)",
+            "orthosis torque up to 32 N m; RMS error 0.7 deg",
+            f"peak |tau_e| {fmt(m('peak_tau_e_passive_1'), 'N m')} (2-12 s), "
+            f"{fmt(m('peak_tau_e_passive_2'), 'N m')} (25-32 s); RMS error 2-12 s "
+            f"{fmt(m('rms_error_passive_deg'), 'deg')}",
+            "",
+        ),
+        Row(
+            "strong effort (12-24 s)",
+            "wearer up to 17 N m; orthosis at most 5 N m",
+            f"wearer {fmt(m('peak_wearer_torque_strong'), 'N m')}; orthosis "
+            f"{fmt(m('peak_tau_e_strong'), 'N m')}",
+            "bound (chosen): orthosis peak < 40 % of the passive peaks",
+            "aan_assist.strong_over_passive*",
+        ),
+        Row(
+            "weaker effort (32-49 s)",
+            "wearer at most 9.5 N m; orthosis up to 24 N m",
+            f"wearer {fmt(m('peak_wearer_weak'), 'N m')}; orthosis "
+            f"{fmt(m('peak_tau_e_weak'), 'N m')}",
+            "bound (chosen): orthosis peak above the strong window's",
+            "aan_assist.weak_over_strong",
+        ),
+        Row(
+            "EMG torque estimate",
+            "no number (no torque sensor on the subject)",
+            None,
+            "compared: the EMG estimate tau_h against the wearer model's true torque",
+            "aan_assist.*correlation*",
+        ),
+        Row(
+            "real time",
+            "ran in real time at 1 kHz on dSPACE",
+            f"{fmt(rtf)} x faster than real time (master loop "
+            f"{fmt(run.loop_wall if run else None, 's')} for 49 s)",
+            "target (chosen): >= 3 x",
+            "aan_assist.real_time_factor",
+        ),
+    ]
+    return rows, checks
+
+
+#: [AAN] section IV gains, written here from the paper (the check must not reuse the code's law).
+AAN_PAPER_GAINS = {"lambda0": 40.0, "K1": 10.0, "K2": 1.0}
+
+
+def eq11(e: Any, delta: Any, gains: dict[str, float]) -> Any:
+    """[AAN] eq. (11): lambda0 (1 + K1 |e|) / (1 + K2 |tau_h - tau_hd|), e rad, torques N m."""
+    return gains["lambda0"] * (1 + gains["K1"] * np.abs(e)) / (1 + gains["K2"] * np.abs(delta))
+
+
+def needed_delta(lam: float, e: float, gains: dict[str, float]) -> float:
+    """The |tau_h - tau_hd| (N m) that would make eq. (11) give lam at error e (rad)."""
+    return (gains["lambda0"] * (1 + gains["K1"] * abs(e)) / lam - 1) / gains["K2"]
+
+
+def _aan_resist(r: Results) -> tuple[list[Row], list[Check]]:
+    m = _metrics(r, "aan_resist")
+    gains = dict(AAN_PAPER_GAINS)
+    result = r.runs.get("aan_resist")
+    if result is not None:
+        params = result.scenario.components["orthosis"].parameters
+        gains.update({k: float(params[k]) for k in gains if k in params})
+    deviation = None
+    data = r.data("aan_resist")
+    if data is not None:
+        lam = eq11(
+            data["orthosis.error"], data["estimator.tau_h"] - data["estimator.tau_hd"], gains
+        )
+        deviation = float(np.max(np.abs(lam - data["orthosis.lam"])) / gains["lambda0"])
+    checks = [
+        check(
+            "aan_resist.lambda_eq11",
+            "lambda follows eq. (11) at every sample: largest "
+            "|lambda - eq. (11) of the recorded e, tau_h, tau_hd| / lambda0",
+            "[AAN] eq. (11); docs/physics.md §5",
+            deviation,
+            hi=1e-9,
+        )
+    ]
+    e1, e2, e3 = (m(f"max_error_deg_{i}") for i in (1, 2, 3))
+    rows = [
+        Row(
+            "lambda at rest (before 4.5 s)",
+            "50",
+            f"eq. (11) with e = 0, no effort: {fmt(gains['lambda0'])}; ours "
+            f"{fmt(m('lambda_before'))} at 4.4 s",
+            f"50 would need lambda0 = 50, or |e| = "
+            f"{fmt(math.degrees((50.0 / gains['lambda0'] - 1) / gains['K1']), 'deg')} "
+            "with no effort",
+        ),
+        Row(
+            "lambda, +18 N m against flexion (4.5-7.5 s)",
+            "falls from 50 to 13",
+            f"eq. (11) at |tau_h - tau_hd| = 18 N m, e = 0: {fmt(eq11(0.0, 18.0, gains))}; "
+            f"at our max error {fmt(e1, 'deg')}: "
+            f"{fmt(None if e1 is None else eq11(e1 / DEG, 18.0, gains))}; ours min "
+            f"{fmt(m('min_lambda_1'))} (wearer peak {fmt(m('peak_wearer_1'), 'N m')})",
+            f"13 would need |tau_h - tau_hd| = {fmt(needed_delta(13.0, 0.0, gains), 'N m')} "
+            "at e = 0",
+            "aan_resist.*lambda_1",
+        ),
+        Row(
+            "lambda, -10 N m against extension (14-16.5 s)",
+            "rises to 160 at a 60 deg error",
+            f"eq. (11) at 60 deg, 10 N m: {fmt(eq11(math.radians(60), 10.0, gains))}; ours "
+            f"falls to {fmt(m('min_lambda_2_wide'))} (max {fmt(m('max_lambda_2'))}): our error "
+            f"stays under {fmt(e2, 'deg')} (wearer peak {fmt(m('peak_wearer_2'), 'N m')})",
+            f"160 at 60 deg would need |tau_h - tau_hd| = "
+            f"{fmt(needed_delta(160.0, math.radians(60), gains), 'N m')}; with the stated gains "
+            f"lambda exceeds lambda0 only once |e| > K2 |tau_h - tau_hd| / K1 = "
+            f"{fmt(math.degrees(10.0 * gains['K2'] / gains['K1']), 'deg')} at 10 N m",
+        ),
+        Row(
+            "lambda, -5 N m (20.5-22.5 s)",
+            "up to 100 at a 17 deg error",
+            f"eq. (11) at 17 deg, 5 N m: {fmt(eq11(math.radians(17), 5.0, gains))}; ours "
+            f"falls to {fmt(m('min_lambda_3_wide'))} (max {fmt(m('max_lambda_3'))}): our error "
+            f"stays under {fmt(e3, 'deg')} (wearer peak {fmt(m('peak_wearer_3'), 'N m')})",
+            f"100 at 17 deg would need |tau_h - tau_hd| = "
+            f"{fmt(needed_delta(100.0, math.radians(17), gains), 'N m')}; lambda > lambda0 "
+            f"needs |e| > {fmt(math.degrees(5.0 * gains['K2'] / gains['K1']), 'deg')} at 5 N m",
+        ),
+        Row(
+            "trajectory regained",
+            "each time the orthosis regains the trajectory",
+            None,
+            "",
+            "aan_resist.recovery_time_*",
+        ),
+        Row(
+            "lambda after the disturbances",
+            "regains its initial value",
+            f"{fmt(m('lambda_end'))} at the end (26 s)",
+            "",
+            "aan_resist.lambda_after*",
+        ),
+    ]
+    return rows, checks
+
+
+LAMBDA_NOTE = (
+    "Why the lambda values differ from the paper's: eq. (11) is implemented as written, with the "
+    "paper's gains (lambda0 = 40, K1 = 10, K2 = 1) in SI units (e in rad, torques in N m). At "
+    "zero error and no effort it gives exactly lambda0 = 40, so the paper's 50 at rest cannot "
+    "come from these gains; with K2 = 1 per N m an 18 N m effort divides lambda by about 19, "
+    "far below 13; and at 60 deg against 10 N m, 1 + K1 |e| = 11.5 is nearly cancelled by "
+    "1 + K2 |tau_h - tau_hd| = 11, giving about 42, not 160. The paper's curves need either "
+    "other gains or units than the ones stated (e.g. a much smaller effective "
+    "|tau_h - tau_hd|: the values it would need are in the table), which the paper does not "
+    "give (docs/physics.md §5). We report the difference rather than bend the law to the plot. Our "
+    "runs also differ in kind: our orthosis holds the error to a few degrees, so eq. (11)'s "
+    "denominator wins and lambda falls during all three resistances, whereas the paper's "
+    "error grew to 60 and 17 deg in the last two and its lambda rose."
+)

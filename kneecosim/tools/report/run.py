@@ -1,0 +1,319 @@
+"""Running the report: every registered run through ``run``'s runner, its checks, report.json.
+
+The criteria of a run are the ones ``run_scenario`` evaluated (the same evaluator as ``kneecosim
+run``); the comparisons of an experiment are its scenario's ``[[report.comparisons]]``, bounds
+checked by the same :func:`kneecosim.orchestration.metrics.passes`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kneecosim.tools.report.checks import Check, Row, bound_text, check, fmt
+from kneecosim.tools.report.registry import Experiment, Registry, RunSpec, load_registry
+
+
+@dataclass
+class CaseResult:
+    name: str | None
+    label: str
+    law: str
+    status: str
+    message: str
+    metrics: dict[str, float]
+    criteria: list[dict[str, Any]]
+    loop_wall: float | None
+    real_time_factor: float | None
+    folder: Path
+    _data: dict[str, np.ndarray] | None = None
+
+    def data(self) -> dict[str, np.ndarray]:
+        if self._data is None:
+            from kneecosim.orchestration.recorder import read_results
+
+            self._data = read_results(self.folder / "results.csv")
+        return self._data
+
+
+@dataclass
+class RunResult:
+    spec: RunSpec
+    scenario: Any  # as run: with the report run's overrides
+    summary: dict[str, Any]
+    wall: float  # s, the whole run_scenario call (loading, stepping, writing, figure)
+    cases: list[CaseResult]
+    error: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None and all(c.status == "ok" for c in self.cases)
+
+
+class Results:
+    """The runs done so far, by run name."""
+
+    def __init__(self) -> None:
+        self.runs: dict[str, RunResult] = {}
+
+    def case(self, run: str, case: str | None = None) -> CaseResult | None:
+        result = self.runs.get(run)
+        for c in result.cases if result else []:
+            if c.name == case or case is None:
+                return c
+        return None
+
+    def metric(self, run: str, name: str, case: str | None = None) -> float | None:
+        c = self.case(run, case)
+        if c is None or c.status != "ok" or c.metrics.get(name) is None:
+            return None
+        return float(c.metrics[name])
+
+    def data(self, run: str) -> dict[str, np.ndarray] | None:
+        c = self.case(run)
+        return None if c is None or c.status != "ok" else c.data()
+
+
+@dataclass
+class ReportContext:
+    results: Results
+    registry: Registry
+    resolve: Callable[[str], Path]
+    scenarios: Path
+    bench_repeat: int
+    measured: dict[str, Any] = field(default_factory=dict)
+
+
+def execute_run(spec: RunSpec, ctx: ReportContext, out: Path, figure: bool) -> RunResult:
+    """One ``run_scenario`` call; a failure is recorded, never raised."""
+    from kneecosim.orchestration.runner import run_scenario
+    from kneecosim.orchestration.scenario import apply_overrides, load_scenario
+
+    folder = out / "runs" / spec.name
+    t0 = time.perf_counter()
+    scenario = load_scenario(spec.scenario)
+    error = None
+    try:
+        summary = run_scenario(scenario, folder, ctx.resolve, dict(spec.overrides), figure=figure)
+    except Exception as exc:  # noqa: BLE001 - shown as FAIL in the report
+        error = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+        summary = {"status": "failed", "message": error}
+    wall = time.perf_counter() - t0
+    cases = []
+    case_specs = scenario.cases or [None]
+    entries = summary.get("cases") or [summary] * len(case_specs)
+    for entry, case in zip(entries, case_specs):
+        cases.append(
+            CaseResult(
+                name=case.name if case else None,
+                label=case.display if case else spec.label,
+                law=(case.law or "") if case else "",
+                status=entry.get("status", "failed"),
+                message=str(entry.get("message", "")),
+                metrics=dict(entry.get("metrics", {})),
+                criteria=list(entry.get("criteria", [])),
+                loop_wall=entry.get("wall_time"),
+                real_time_factor=entry.get("real_time_factor"),
+                folder=folder / case.name if case else folder,
+            )
+        )
+    shown = apply_overrides(scenario, dict(spec.overrides))
+    return RunResult(spec, shown, summary, wall, cases, error)
+
+
+def criteria_checks(result: RunResult, experiment: str) -> list[Check]:
+    """The scenario's [[criteria]] agreed for one run, as ``run`` evaluated them."""
+    out = []
+    for c in result.cases:
+        prefix = result.spec.name + (f"/{c.name}" if c.name else "")
+        by_metric = {crit["metric"]: crit for crit in c.criteria}
+        for spec in result.scenario.criteria:
+            if result.spec.agreed is not None and spec.metric not in result.spec.agreed:
+                continue
+            got = by_metric.get(spec.metric)
+            why = None if got else f"not measured ({result.error or f'{c.status}: {c.message}'})"
+            out.append(
+                Check(
+                    f"{prefix}.{spec.metric}",
+                    spec.label or spec.metric,
+                    spec.source or "",
+                    got["value"] if got else None,
+                    bound_text(spec.min, spec.max),
+                    bool(got and got["passed"]),
+                    c.label,
+                    why,
+                    experiment,
+                    c.name or "",
+                    c.law,
+                    spec.metric,
+                )
+            )
+    return out
+
+
+def comparison_checks(exp: Experiment, ctx: ReportContext) -> list[Check]:
+    """The experiment's declared comparisons: a metric of one run, or of two runs together."""
+    out = []
+    for comp in exp.comparisons:
+        values = [ctx.results.metric(run, comp.metric) for run in comp.runs]
+        labels = [ctx.registry.label(run) for run in comp.runs]
+        a = values[0]
+        b = values[1] if len(values) > 1 else None
+        if comp.kind == "value":
+            value, shown, where = a, None, labels[0]
+        else:
+            if comp.kind == "difference":
+                value = None if a is None or b is None else a - b
+            else:
+                value = None if a is None or b is None or b == 0 else a / b
+            shown = f"{fmt(value)} ({labels[0]} {fmt(a)}, {labels[1]} {fmt(b)})"
+            where = ""
+        c = check(
+            f"{exp.key}.{comp.name}",
+            comp.label,
+            comp.source,
+            value,
+            lo=comp.min,
+            hi=comp.max,
+            strict=comp.strict,
+            where=where,
+            shown=shown,
+        )
+        c.experiment, c.metric = exp.key, comp.metric
+        out.append(c)
+    return out
+
+
+def report_json(sections: list[dict[str, Any]]) -> dict[str, Any]:
+    """DIR/report.json: every row (experiment, case, law, metric, value, bound, passed)."""
+
+    def number(value: Any) -> Any:
+        if isinstance(value, float) and not math.isfinite(value):
+            return str(value)
+        return value
+
+    rows = [
+        {
+            "key": c.key,
+            "experiment": s["exp"].key,
+            "run": c.where,
+            "case": c.case,
+            "law": c.law,
+            "metric": c.metric,
+            "label": c.label,
+            "value": number(c.value),
+            "bound": c.bound,
+            "passed": c.passed,
+            "source": c.source,
+        }
+        for s in sections
+        for c in s["checks"]
+    ]
+    return {"rows": rows, "passed": sum(r["passed"] for r in rows), "total": len(rows)}
+
+
+def run_report(
+    out: Path,
+    only: list[str] | None = None,
+    build_dir: Path | None = None,
+    scenarios: Path | None = None,
+    bench_repeat: int = 3,
+    log: Callable[[str], None] = lambda s: None,
+) -> dict[str, Any]:
+    """Run the selected experiments (all by default), write index.html and report.json."""
+    from kneecosim.orchestration.cli import fmu_resolver
+    from kneecosim.resources import scenarios_dir
+    from kneecosim.tools.report.analysis import analyse
+    from kneecosim.tools.report.figures import experiment_figure
+    from kneecosim.tools.report.render import render
+
+    t_start, started, load_at_start = time.perf_counter(), datetime.now(timezone.utc), None
+    load_at_start = os.getloadavg()
+    folder = Path(scenarios or scenarios_dir())
+    registry = load_registry(folder)
+    experiments = registry.select(only)
+    ctx = ReportContext(Results(), registry, fmu_resolver(build_dir), folder, bench_repeat)
+    (out / "figures").mkdir(parents=True, exist_ok=True)
+
+    t0 = time.perf_counter()  # build (or check) every FMU the selected runs use
+    fmus = sorted(
+        {
+            c.fmu
+            for run in {registry.runs[n].scenario for e in experiments for n in e.runs}
+            | {e.scenario for e in experiments if e.measure}
+            for c in _components(run)
+            if not c.fmu.endswith(".fmu")
+        }
+    )
+    for name in fmus:
+        ctx.resolve(name)
+    build_time = time.perf_counter() - t0
+    log(f"FMUs ready ({', '.join(fmus)}) in {build_time:.1f} s")
+
+    own_figure = {e.figure[0] for e in experiments if len(e.figure) == 1}
+    sections, shown_runs = [], set()
+    for exp in experiments:
+        t0 = time.perf_counter()
+        new_runs = []
+        for name in exp.runs:
+            if name not in ctx.results.runs:
+                log(f"{exp.key}: running {name}")
+                spec = registry.runs[name]
+                ctx.results.runs[name] = execute_run(spec, ctx, out, name in own_figure)
+                new_runs.append(name)
+        rows, extra, measured = analyse(exp, ctx, log)
+        figure, figure_note = experiment_figure(exp, ctx, out) if exp.figure else (None, "")
+        checks = [
+            c
+            for n in exp.runs
+            if n not in shown_runs
+            for c in criteria_checks(ctx.results.runs[n], exp.key)
+        ]
+        for c in extra:
+            c.experiment = exp.key
+        shown_runs.update(exp.runs)
+        sections.append(
+            {
+                "exp": exp,
+                "rows": rows,
+                "checks": checks + comparison_checks(exp, ctx) + extra,
+                "figure": figure,
+                "figure_note": figure_note,
+                "measured": measured,
+                "new_runs": new_runs,
+                "time": time.perf_counter() - t0,
+            }
+        )
+    total = time.perf_counter() - t_start
+    page = render(sections, ctx, started, total, build_time, fmus, load_at_start)
+    (out / "index.html").write_text(page, encoding="utf-8")
+    table = report_json(sections)
+    (out / "report.json").write_text(json.dumps(table, indent=1) + "\n", encoding="utf-8")
+    every = [c for s in sections for c in s["checks"]]
+    return {
+        "index": out / "index.html",
+        "json": out / "report.json",
+        "checks": every,
+        "passed": sum(c.passed for c in every),
+        "failed": [c for c in every if not c.passed],
+        "runs_failed": [n for n, r in ctx.results.runs.items() if not r.ok],
+        "time": total,
+    }
+
+
+def _components(path: Path) -> list[Any]:
+    from kneecosim.orchestration.scenario import load_scenario
+
+    return list(load_scenario(path).components.values())
+
+
+__all__ = ["CaseResult", "ReportContext", "Results", "Row", "RunResult", "run_report"]
