@@ -62,11 +62,7 @@ as failed with its reason and the sweep goes on; a run lost with its worker is r
 from __future__ import annotations
 
 import argparse
-import hashlib
-import json
-import os
 import shutil
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -74,6 +70,7 @@ from typing import Any
 from kneecosim.orchestration.scenario import Scenario, ScenarioError, apply_overrides, load_scenario
 from kneecosim.orchestration.sweep_cluster import dispatch, run_here
 from kneecosim.orchestration.sweep_figure import plot_sweep
+from kneecosim.orchestration.sweep_files import fmu_variables, prepare_fmus, write_manifest
 from kneecosim.orchestration.sweep_runs import (
     CaseTask,
     _csv_text,
@@ -81,7 +78,7 @@ from kneecosim.orchestration.sweep_runs import (
     _write_atomic,
     fingerprint,
 )
-from kneecosim.orchestration.sweep_schema import SweepCase, SweepSpec, expand_cases, load_sweep
+from kneecosim.orchestration.sweep_schema import SweepSpec, expand_cases, load_sweep
 from kneecosim.orchestration.sweep_schema import cell as _cell
 
 __all__ = ["SweepReport", "expand_cases", "load_sweep", "plot_sweep", "run_sweep"]
@@ -99,70 +96,6 @@ class SweepReport:
     interrupted: bool
     figure: Path | None
     records: dict[str, dict[str, Any]]
-
-
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
-def prepare_fmus(base: Scenario, out: Path, build_dir: Path | None) -> dict[str, str]:
-    """Build (if stale) every FMU named by the base scenario and keep a copy in ``out/fmus``.
-
-    Returns component -> absolute FMU path. The runs use the copies, so a rebuild elsewhere
-    during the sweep cannot mix FMU versions, and a resumed sweep keeps the copies it started
-    with (with a warning if the current build differs). FMUs given as paths are used in place.
-    """
-    from kneecosim.orchestration.cli import fmu_resolver
-
-    resolve = fmu_resolver(build_dir)
-    snapshot = out / "fmus"
-    paths: dict[str, str] = {}
-    built: dict[str, Path] = {}
-    differ = []
-    for comp in base.components.values():
-        given = base.resolve_fmu(comp.fmu)
-        if given is not None:
-            paths[comp.name] = str(given.resolve())
-            continue
-        if comp.fmu not in built:
-            source = Path(resolve(comp.fmu))
-            target = snapshot / f"{comp.fmu}.fmu"
-            if not target.exists():
-                snapshot.mkdir(parents=True, exist_ok=True)
-                tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
-                shutil.copyfile(source, tmp)
-                os.replace(tmp, target)
-            elif _sha256(target) != _sha256(source):
-                differ.append(comp.fmu)
-            built[comp.fmu] = target.resolve()
-        paths[comp.name] = str(built[comp.fmu])
-    if differ:
-        print(
-            f"kneecosim sweep: warning: the current build of {', '.join(differ)} differs from "
-            f"the copies this sweep started with; it goes on with {snapshot} (delete it, or use "
-            "a new --out, to run the new build)",
-            file=sys.stderr,
-        )
-    return paths
-
-
-def _fmu_variables(paths: dict[str, str]) -> dict[str, dict[str, Any]]:
-    from kneecosim.orchestration.fmi import FmuFile
-
-    files: dict[str, Any] = {}
-    result = {}
-    for comp, path in paths.items():
-        if path not in files:
-            try:
-                files[path] = FmuFile(path).variables
-            except Exception as exc:  # noqa: BLE001
-                raise ScenarioError(f"component '{comp}': cannot read FMU {path}: {exc}") from None
-        result[comp] = files[path]
-    return result
 
 
 def _centers(
@@ -265,7 +198,7 @@ def run_sweep(
             }
         }
     )
-    variables = _fmu_variables(paths)
+    variables = fmu_variables(paths)
     centers = _centers(spec, base, variables)
     cases = expand_cases(spec, centers)
     metric_columns = _metric_columns(spec, base)
@@ -315,7 +248,7 @@ def run_sweep(
                 spec.isolation,
             )
         )
-    _write_manifest(out, spec, cases, paths)
+    write_manifest(out, spec, cases, paths)
     completed = True
     if tasks:
         if workers == 0 and not scheduler:
@@ -383,47 +316,6 @@ def run_sweep(
         figure=figure_path,
         records=records,
     )
-
-
-def _write_manifest(
-    out: Path, spec: SweepSpec, cases: list[SweepCase], paths: dict[str, str]
-) -> None:
-    from kneecosim import __version__
-
-    hashes = {Path(p).name: _sha256(Path(p)) for p in sorted(set(paths.values()))}
-    manifest_path = out / "sweep.json"
-    previous: dict[str, Any] = {}
-    if manifest_path.exists():
-        try:
-            previous = json.loads(manifest_path.read_text(encoding="utf-8"))
-        except ValueError:
-            previous = {}
-    changed = sorted(
-        k for k, v in previous.get("fmus", {}).items() if k in hashes and hashes[k] != v
-    )
-    if changed:
-        print(
-            f"kneecosim sweep: warning: {', '.join(changed)} changed since this sweep started; "
-            "finished runs are kept (use a new --out to redo them)",
-            file=sys.stderr,
-        )
-    manifest = {
-        "name": spec.name,
-        "description": spec.description,
-        "sweep_file": str(spec.path),
-        "base": str(spec.base),
-        "seed": spec.seed,
-        "samples": spec.samples,
-        "runs": len(cases),
-        "isolation": spec.isolation,
-        "kneecosim": __version__,
-        "fmus": hashes,
-        "cases": [
-            {"run_id": c.run_id, "sample": c.sample, "group": c.group, "parameters": c.values}
-            for c in cases
-        ],
-    }
-    _write_atomic(manifest_path, json.dumps(manifest, indent=2) + "\n")
 
 
 # -- command line --------------------------------------------------------------------------------

@@ -17,13 +17,16 @@ from hypothesis import strategies as st
 
 from kneecosim.orchestration.cli import main
 from kneecosim.orchestration.format_doc import reference
+from kneecosim.orchestration.metric_schema import Criterion, Metric
 from kneecosim.orchestration.scenario import (
+    Scenario,
     ScenarioError,
     apply_overrides,
     load_scenario,
     scenario_from_dict,
     with_stop_time,
 )
+from kneecosim.orchestration.scenario_tables import Case, Component, Panel, Simulation
 from kneecosim.orchestration.sweep_schema import load_sweep
 
 REPO = Path(__file__).resolve().parent.parent
@@ -343,43 +346,14 @@ _scalars = st.one_of(
     st.text(max_size=12),
     st.sampled_from(["knee.phi", "a.b", "../x", "/etc", "max", "ratio", "a,b", ""]),
 )
+#: every key of the scenario schema's tables, and a misspelling
 _keys = st.sampled_from(
-    [
-        "simulation",
-        "components",
-        "connections",
-        "events",
-        "record",
-        "metrics",
-        "criteria",
-        "plot",
-        "cases",
-        "report",
-        "name",
-        "stop_time",
-        "step",
-        "start_time",
-        "output_interval",
-        "order",
-        "fmu",
-        "parameters",
-        "kind",
-        "signal",
-        "metric",
-        "max",
-        "min",
-        "panels",
-        "signals",
-        "set",
-        "time",
-        "law",
-        "note",
-        "runs",
-        "comparisons",
-        "knee",
-        "strat",
-    ]
-)
+    sorted(
+        {key for model in (Scenario, Simulation, Component, Metric, Criterion, Panel, Case)
+         for key in model.model_fields}
+        | {"set", "knee", "strat", "runs", "comparisons", "experiments"}
+    )
+)  # fmt: skip
 _values = st.recursive(
     _scalars,
     lambda inner: st.lists(inner, max_size=4) | st.dictionaries(_keys, inner, max_size=5),

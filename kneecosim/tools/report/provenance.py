@@ -161,23 +161,19 @@ def software_versions() -> list[tuple[str, str]]:
     return rows
 
 
+def _git(*args: str) -> str:
+    """The output of a read-only git command in the package's checkout."""
+    done = subprocess.run(
+        ["git", *args], cwd=_package_dir(), capture_output=True, text=True, timeout=10
+    )
+    return done.stdout
+
+
 def _git_commit() -> str:
     """HEAD and whether the working tree differs (read-only git calls)."""
     try:
-        head = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=_package_dir(),
-            capture_output=True,
-            text=True,
-            timeout=10,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=_package_dir(),
-            capture_output=True,
-            text=True,
-            timeout=10,
-        ).stdout
+        head = _git("rev-parse", "--short", "HEAD").strip()
+        dirty = _git("status", "--porcelain", "--untracked-files=no")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     if not head:

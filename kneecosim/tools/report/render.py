@@ -40,8 +40,7 @@ def _listed(checks: list[Check]) -> str:
         return shown(checks[0])
     same_label = len({c.label for c in checks}) == 1
     return "; ".join(
-        f"{c.where if same_label else c.label + (f' [{c.where}]' if c.where else '')}: "
-        f"{shown(c)}"
+        f"{c.where if same_label else c.label + (f' [{c.where}]' if c.where else '')}: {shown(c)}"
         for c in checks
     )
 
@@ -52,8 +51,9 @@ def _rows(rows: list[Row], checks: list[Check]) -> list[dict[str, str]]:
         linked = [c for c in checks if r.check and fnmatch.fnmatchcase(c.key, r.check)]
         ours = r.ours if r.ours is not None else (_listed(linked) if linked else "not measured")
         mark = _mark(all(c.passed for c in linked)) if linked else _mark(None)
-        out.append({"quantity": r.quantity, "paper": r.paper, "ours": ours, "note": r.note,
-                    "mark": mark})
+        out.append(
+            {"quantity": r.quantity, "paper": r.paper, "ours": ours, "note": r.note, "mark": mark}
+        )
     return out
 
 
@@ -63,7 +63,9 @@ def _runs(section: dict[str, Any], ctx: ReportContext) -> list[dict[str, Any]]:
         run = ctx.results.runs[name]
         overrides = ", ".join(f"{k} = {v}" for k, v in run.spec.overrides.items()) or "none"
         for i, c in enumerate(run.cases):
-            whole = fmt(run.wall, "s") + (f" (all {len(run.cases)} cases)" if len(run.cases) > 1 else "")
+            whole = fmt(run.wall, "s") + (
+                f" (all {len(run.cases)} cases)" if len(run.cases) > 1 else ""
+            )
             earlier = "" if name in section["new_runs"] else " (run for an earlier experiment)"
             law = next((k for k in run.scenario.cases if k.name == c.name), None)
             rows.append(
@@ -71,7 +73,9 @@ def _runs(section: dict[str, Any], ctx: ReportContext) -> list[dict[str, Any]]:
                     "run": name + (f"/{c.name}" if c.name else ""),
                     "scenario": run.spec.scenario.name,
                     "overrides": overrides,
-                    "law": (law.law or "") + (f": {law.note}" if law and law.note else "") if law else "",
+                    "law": (law.law or "") + (f": {law.note}" if law and law.note else "")
+                    if law
+                    else "",
                     "status": c.status + ("" if c.status == "ok" else f": {c.message}"),
                     "loop": fmt(c.loop_wall, "s"),
                     "rtf": fmt(c.real_time_factor),
@@ -79,9 +83,18 @@ def _runs(section: dict[str, Any], ctx: ReportContext) -> list[dict[str, Any]]:
                 }
             )
         if run.error:
-            rows.append({"run": name, "scenario": run.spec.scenario.name, "overrides": overrides,
-                         "law": "", "status": f"error: {run.error}", "loop": "", "rtf": "",
-                         "whole": ""})
+            rows.append(
+                {
+                    "run": name,
+                    "scenario": run.spec.scenario.name,
+                    "overrides": overrides,
+                    "law": "",
+                    "status": f"error: {run.error}",
+                    "loop": "",
+                    "rtf": "",
+                    "whole": "",
+                }
+            )
     return rows
 
 
@@ -97,8 +110,15 @@ def _section(s: dict[str, Any], ctx: ReportContext) -> dict[str, Any]:
         "rows": _rows(s["rows"], checks),
         "note": NOTES.get(exp.key, ""),
         "checks": [
-            {"key": c.key, "label": c.label, "where": c.where, "source": c.source,
-             "bound": c.bound, "value": shown(c), "mark": _mark(c.passed)}
+            {
+                "key": c.key,
+                "label": c.label,
+                "where": c.where,
+                "source": c.source,
+                "bound": c.bound,
+                "value": shown(c),
+                "mark": _mark(c.passed),
+            }
             for c in checks
         ],
         "figure": figure,
@@ -106,8 +126,11 @@ def _section(s: dict[str, Any], ctx: ReportContext) -> dict[str, Any]:
         "figure_note": s["figure_note"],
         "runs": _runs(s, ctx) if exp.runs else [],
         "parameters": [
-            {"run": n, "scenario": ctx.results.runs[n].spec.scenario.name,
-             "rows": run_parameters(ctx.results.runs[n], ctx.resolve)}
+            {
+                "run": n,
+                "scenario": ctx.results.runs[n].spec.scenario.name,
+                "rows": run_parameters(ctx.results.runs[n], ctx.resolve),
+            }
             for n in exp.runs
         ],
         "measure_error": (s["measured"] or {}).get("error"),
@@ -128,7 +151,9 @@ def render(
     checks = [c for s in sections for c in s["checks"]]
     failed = [c for c in checks if not c.passed]
     timing = [["FMU build / up-to-date check", ", ".join(fmus), f"{build_time:.1f} s"]]
-    timing += [[s["exp"].key, ", ".join(s["new_runs"]) or "-", f"{s['time']:.1f} s"] for s in sections]
+    timing += [
+        [s["exp"].key, ", ".join(s["new_runs"]) or "-", f"{s['time']:.1f} s"] for s in sections
+    ]
     timing.append(["total", "", f"{total:.1f} s"])
     return _template().render(
         figures=sum(1 for s in sections if s["figure"] is not None),
@@ -140,8 +165,13 @@ def render(
         load_start=f"{load_at_start[0]:.2f}",
         load_end=f"{os.getloadavg()[0]:.2f}",
         failed=[
-            {"anchor": c.experiment, "key": c.key, "label": c.label, "value": shown(c),
-             "bound": c.bound}
+            {
+                "anchor": c.experiment,
+                "key": c.key,
+                "label": c.label,
+                "value": shown(c),
+                "bound": c.bound,
+            }
             for c in failed
         ],
         sections=[_section(s, ctx) for s in sections],
