@@ -105,5 +105,38 @@ def estimator_data() -> str:
     return header("emg_torque_estimator_c", lines + emg_filter_data())
 
 
+def wearer_data() -> str:
+    """<wearer>_c_data.h: muscle sets, geometries and, per channel set, the constants a
+    models.wearer.SimulatedWearer derives in its constructor (normalised electrode weights, the
+    band-pass sections of the EMG carrier, its unit-rms gain, the noise block length)."""
+    from kneecosim.fmus.emg_torque_estimator import GEOMETRIES, MUSCLE_SETS
+    from kneecosim.fmus.wearer import CHANNEL_SETS
+    from kneecosim.models import wearer
+
+    made = {
+        name: wearer.SimulatedWearer((), lambda t: (0.0, 0.0, 0.0), channels=channels)
+        for name, channels in CHANNEL_SETS.items()
+    }
+    first = next(iter(made.values()))
+    n_channels = {len(w.channels) for w in made.values()}
+    if len(n_channels) != 1 or any(not np.array_equal(w._sos, first._sos) for w in made.values()):
+        raise ValueError("every channel set must have the same channel count and carrier filter")
+    lines = [
+        *hill_data(MUSCLE_SETS, GEOMETRIES),
+        f"#define N_EMG {n_channels.pop()}",
+        f"#define NOISE_BLOCK {wearer._BLOCK}",
+        f"#define N_CHANNEL_SETS {len(made)}",
+        f"#define CHANNEL_SET_NAMES_INIT {c_names(list(made))}",
+        f'#define CHANNEL_SET_CHOICES "{", ".join(made)}"',
+        "#define CHANNEL_WEIGHTS_INIT {"
+        + ", ".join(c_array(w._weights) for w in made.values())
+        + "}",
+        f"#define N_CARRIER_SECTIONS {len(first._sos)}",
+        f"#define CARRIER_SOS_INIT {c_array(first._sos)}",
+        f"#define CARRIER_GAIN {c_double(first._carrier_gain)}",
+    ]
+    return header("wearer_c", lines)
+
+
 #: Twin FMU name -> function writing its data header (twins that need model constants).
-DATA = {"EmgTorqueEstimatorC": estimator_data}
+DATA = {"EmgTorqueEstimatorC": estimator_data, "WearerC": wearer_data}

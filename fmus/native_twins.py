@@ -39,6 +39,7 @@ RUNTIME_FILES = (
     "demar_model.h",
     "hill_model.h",
     "emg_model.h",
+    "numpy_random.h",
 )
 
 
@@ -49,6 +50,7 @@ class Twin:
     name: str
     python_fmu: str
     source: str
+    numpy_random: bool = False  # links numpy's libnpyrandom (numpy_random.h)
 
 
 #: Twin FMU name -> Twin. Only complete twins whose differential tests pass are listed.
@@ -60,6 +62,7 @@ TWINS: dict[str, Twin] = {
         Twin("DemarQuadricepsC", "DemarQuadriceps", "demar_quadriceps_c.c"),
         Twin("OrthosisControllerC", "OrthosisController", "orthosis_controller_c.c"),
         Twin("EmgTorqueEstimatorC", "EmgTorqueEstimator", "emg_torque_estimator_c.c"),
+        Twin("WearerC", "Wearer", "wearer_c.c", numpy_random=True),
     )
 }
 
@@ -145,6 +148,25 @@ def variables_header(adapter: type, model_identifier: str, guid: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def numpy_random_library() -> tuple[Path, Path]:
+    """numpy's C random library and the folder of its bitgen.h: the static library numpy ships
+    for C extensions (numpy/random/lib), linked into the FMU, so its Gaussian draws are numpy's."""
+    import numpy as np
+
+    root = Path(np.__file__).resolve().parent
+    names = ("libnpyrandom.a", "npyrandom.lib")
+    library = next(
+        (root / "random" / "lib" / n for n in names if (root / "random" / "lib" / n).exists()), None
+    )
+    header_dir = Path(np.get_include()) / "numpy" / "random"
+    if library is None or not (header_dir / "bitgen.h").exists():
+        raise NativeBuildError(
+            f"numpy {np.__version__} in {root} ships no C random library (random/lib/"
+            "libnpyrandom.a) or no numpy/random/bitgen.h: the EMG-noise twin cannot be built"
+        )
+    return library, header_dir
+
+
 def source_digest(twin: Twin, adapter: type) -> str:
     """sha256 of what the twin is built from: its C source, the runtime, its generated header."""
     digest = hashlib.sha256(native_source(twin.source))
@@ -152,6 +174,8 @@ def source_digest(twin: Twin, adapter: type) -> str:
         digest.update(native_source(name))
     digest.update(variables_header(adapter, twin.name, "").encode())
     digest.update(data_header(twin).encode())
+    if twin.numpy_random:
+        digest.update(numpy_random_library()[0].read_bytes())
     return digest.hexdigest()
 
 
@@ -180,8 +204,13 @@ def build_twin_fmu(name: str, adapter: type, fmu_path: Path) -> Path:
         if data:
             generated.append(work / f"{Path(twin.source).stem}_data.h")
             generated[-1].write_text(data)
+        inputs, include_dirs = [work / twin.source], [work]
+        if twin.numpy_random:
+            library_path, header_dir = numpy_random_library()
+            inputs.append(library_path)
+            include_dirs.append(header_dir)
         library = compile_shared(
-            [work / twin.source], work / f"{name}{shared_library_suffix()}", include_dirs=[work]
+            inputs, work / f"{name}{shared_library_suffix()}", include_dirs=include_dirs
         )
         return package_fmu(
             fmu_path,

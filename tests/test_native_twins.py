@@ -329,6 +329,88 @@ def test_emg_torque_estimator_twin_refuses_what_the_python_fmu_refuses(pair, cas
     assert reason and refusal(c, ESTIMATOR_BAD[case]) == reason
 
 
+# -- WearerC -------------------------------------------------------------------------------------
+def wearer_inputs(seed: int, n: int, nan_every: int = 0):
+    """The knee following a sinusoidal reference with random errors; NaN knee states at times."""
+    rng = np.random.default_rng(seed)
+    k = np.arange(n)
+    phi_ref = 1.2 + 0.5 * np.sin(k * 0.004)
+    dphi_ref = 2.0 * np.cos(k * 0.004)
+    ddphi_ref = -8.0 * np.sin(k * 0.004)
+    phi = phi_ref + rng.normal(0.0, 0.05, n)
+    dphi = dphi_ref + rng.normal(0.0, 0.5, n)
+
+    def inputs(i: int, t: float) -> dict[str, float]:
+        values = dict(
+            phi=phi[i],
+            dphi=dphi[i],
+            phi_ref=phi_ref[i],
+            dphi_ref=dphi_ref[i],
+            ddphi_ref=ddphi_ref[i],
+        )
+        if nan_every and i % nan_every == nan_every - 1:
+            values.update(phi=math.nan)
+        return {name: float(v) for name, v in values.items()}
+
+    return inputs
+
+
+WEARER_CASES = {
+    "contribute, resist": {
+        "schedule": "passive 0 0.1; contribute 0.1 0.9 0.85;resist 0.6, 1.2, -18 ; "
+        "contribute 1.0 1.3 -0.4",
+        "seed": 7,
+    },
+    "uci electrodes, identified muscles": {
+        "schedule": "resist 0 2 12",
+        "channels": "uci",
+        "muscle_set": "identified",
+        "geometry": "hip_straight",
+        "seed": 2**31 - 1,
+        "emg_rms": 0.6,
+        "sensor_noise": 0.01,
+    },
+}
+
+
+@pytest.mark.parametrize("case", sorted(WEARER_CASES))
+def test_wearer_twin(pair, case):
+    py, c = pair("WearerC")
+    params = WEARER_CASES[case]
+    steps = [1e-3] * 1400  # crosses the 1024-sample noise block
+    steps[300:302] = [2.5e-3, 3e-4]
+    inputs = wearer_inputs(5, len(steps), nan_every=113)
+    a, _ = assert_twins_agree(py, c, params, inputs, steps, 0.0)
+    assert np.abs(a.rows[:, a.names.index("tau")]).max() > 1.0  # the wearer pulls
+    emg = a.rows[:, [a.names.index(f"emg_{k}") for k in range(1, 5)]]
+    assert np.std(emg, axis=0).max() > 0.01  # and the EMG shows it
+    for rollback in ((40, 25), (1010, 30)):  # within a noise block and across two
+        plain = drive(c, params, inputs, steps)
+        for path in (py, c):
+            rolled = drive(path, params, inputs, steps, rollback=rollback)
+            assert np.array_equal(rolled.rows, plain.rows, equal_nan=True)
+
+
+WEARER_BAD = {
+    "schedule kind": {"schedule": "sleep 0 1"},
+    "schedule count": {"schedule": "resist 0 1"},
+    "schedule number": {"schedule": "contribute 0 1 half"},
+    "schedule empty entry": {"schedule": "passive 0 1; , ;"},
+    "muscle_set": {"muscle_set": "athlete"},
+    "geometry": {"geometry": "standing"},
+    "channels": {"channels": "emg8"},
+    "seed": {"seed": -3},
+    "reference": {"schedule": "contribute 0 1 0.5", "phi_ref": math.inf},
+}
+
+
+@pytest.mark.parametrize("case", sorted(WEARER_BAD))
+def test_wearer_twin_refuses_what_the_python_fmu_refuses(pair, case):
+    py, c = pair("WearerC")
+    reason = refusal(py, WEARER_BAD[case])
+    assert reason and refusal(c, WEARER_BAD[case]) == reason
+
+
 # -- no Python in the host -----------------------------------------------------------------------
 #: Real start values for the C host run (it sets Reals only): inputs that make each block work.
 HOST_SETS = {
@@ -337,6 +419,7 @@ HOST_SETS = {
     "DemarQuadricepsC": {"pulse_width": 3e-4, "dphi": 0.5},
     "OrthosisControllerC": {"phi": 1.0, "tau_h": 2.0, "tau_hd": 0.5},
     "EmgTorqueEstimatorC": {"emg_1": 0.3, "emg_3": -0.2, "dphi": 0.4},
+    "WearerC": {"dphi": 0.4, "phi": 1.0},
 }
 
 
