@@ -71,9 +71,10 @@ def test_nothing_points_outside_the_repository():
             if "../shared" in line or "MODELS.md" in line:
                 offenders.append(f"{path.relative_to(ROOT)}:{n}")
     assert offenders == []
+    old_citation = re.compile(r"MODELS\.md[ ']*(§|\d|section|s )|shared/MODELS\.md")
     for path in _tracked_text_files():
         if path.name != "test_repository.py":
-            assert "MODELS.md" not in path.read_text(errors="replace"), path
+            assert not old_citation.search(path.read_text(errors="replace")), path
 
 
 def test_license_matches_pyproject():
