@@ -31,9 +31,13 @@ class Recorder:
     raised as :class:`RecordingError`.
     """
 
-    def __init__(self, path: Path | None, names: list[str], flush_every: int = 500) -> None:
+    def __init__(
+        self, path: Path | None, names: list[str], flush_every: int = 500, keep: bool = True
+    ) -> None:
         self.names = ["time", *names]
-        self.rows: list[list[float]] = []
+        self.rows: list[list[float]] = []  # in memory when ``keep`` (see ``limits``)
+        self.count = 0  # rows recorded
+        self._keep = keep
         self.path = path
         self._fd: int | None = None
         self._size = 0  # bytes of whole rows in the file
@@ -56,19 +60,21 @@ class Recorder:
                 pass
             raise RecordingError(
                 exc.errno,
-                f"cannot write {self.path}: {exc.strerror} (after {len(self.rows) - 1} whole rows)",
+                f"cannot write {self.path}: {exc.strerror} (after {self.count} whole rows)",
             ) from None
         self._size += len(data)
 
     def __call__(self, row: list) -> None:
-        if not self.rows:
+        if not self.count:
             self._text = any(isinstance(v, str) for v in row)
         if self._fd is not None:
             if self._text:
                 self._write(_text_row(row).encode())
             else:
                 self._write((",".join(map(repr, row)) + "\n").encode())
-        self.rows.append(row)
+        self.count += 1
+        if self._keep:
+            self.rows.append(row)
 
     def close(self) -> None:
         if self._fd is not None:

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from kneecosim.orchestration import crash_guard
+from kneecosim.orchestration.limits import plan_recording
 from kneecosim.orchestration.master import FmuResolver, RunResult, System
 from kneecosim.orchestration.metrics import MetricError, compute_metrics, evaluate_criteria
 from kneecosim.orchestration.output_formats import describe_columns, write_outputs
@@ -95,7 +96,7 @@ def _abandon(
         try:
             result = make_result()
             recorder.close()  # whole rows: the main thread is stuck inside the FMU, not writing
-            summary = _summary(scenario, system, result, len(recorder.rows))
+            summary = _summary(scenario, system, result, recorder.count)
             if out_dir is not None:
                 _write_outputs(out_dir, recorder, system, fmt)
                 write_summary(out_dir / "summary.json", summary)
@@ -148,8 +149,9 @@ def run_single(
                 f"{'have' if len(missing) > 1 else 'has'} no start value (the FMU gets NaN)"
             )
         check_recorded(scenario, system.recorded_names)
+        keep = plan_recording(scenario, len(system.recorded_names), output_format, out_dir)
         streamed = out_dir / "results.csv" if out_dir and output_format == "csv" else None
-        recorder = Recorder(streamed, system.recorded_names)
+        recorder = Recorder(streamed, system.recorded_names, keep=keep)
         crash_guard.announce_run(scenario, out_dir, recorder.names, list(system.components))
     except BaseException:
         system.free()
@@ -172,7 +174,7 @@ def run_single(
         finally:
             system.free()
     data = recorder.arrays()
-    summary = _summary(scenario, system, result, len(recorder.rows))
+    summary = _summary(scenario, system, result, recorder.count)
     metric_error = None
     if result.status in ENDED_NORMALLY:
         try:

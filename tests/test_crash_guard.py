@@ -240,3 +240,43 @@ def test_a_rerun_that_fails_leaves_no_outputs_of_the_earlier_run(crash_fmu, tmp_
     assert outcome.summary["status"] == "failed"
     assert not (out / "figure.png").exists()  # the earlier run's figure is gone
     assert len(outcome.rows()[1]) == 1
+
+
+# -- issue 13 item 12: long runs ----------------------------------------------------------------
+def test_a_very_long_run_needing_memory_is_refused_up_front(crash_fmu, tmp_path):
+    """1e6 s at 1 ms with a metric: 1e9 rows cannot be kept for the metric: exit 2 at once.
+    (1e7 s at 1 ms, 1e10 steps, is over the schema's step limit: exit 2 as well.)"""
+    from test_faults import run_cli
+
+    for stop, message in ((1e6, "1,000,000,001 rows"), (1e7, "must be a whole number")):
+        scenario = _scenario(tmp_path, crash_fmu, 0, stop_time=stop, step=0.001)
+        metric = '[[metrics]]\nname = "end"\nkind = "final_value"\nsignal = "good.y"\n'
+        scenario.write_text(scenario.read_text() + metric)
+        outcome = run_cli(["run", str(scenario)], tmp_path / "out")
+        assert outcome.code == 2, outcome.stderr
+        assert message in outcome.stderr and outcome.stderr.count("\n") == 1, outcome.stderr
+        assert not (tmp_path / "out" / "results.csv").exists()
+
+
+def test_a_run_without_metrics_streams_and_keeps_no_rows(crash_fmu, tmp_path, monkeypatch):
+    """Over the cap with nothing needing memory: results.csv gets every row, memory none."""
+    from kneecosim.orchestration import recorder as recorder_module
+    from kneecosim.orchestration.cli import main
+
+    monkeypatch.setenv("KNEECOSIM_MAX_VALUES", "100")  # 11 rows x 3 columns = 33 fits
+    monkeypatch.setenv("KNEECOSIM_CRASH_GUARD", "0")  # in this process, to see the Recorder
+    kept: list[int] = []
+    original = recorder_module.Recorder.close
+
+    def spy(self):
+        kept.append(len(self.rows))
+        original(self)
+
+    monkeypatch.setattr(recorder_module.Recorder, "close", spy)
+    scenario = _scenario(tmp_path, crash_fmu, 0, stop_time=1.0, step=0.01)  # 101 rows: over
+    assert main(["run", str(scenario), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    assert kept == [0]
+    assert len(_whole_rows(tmp_path / "out" / "results.csv")[1]) == 101
+    short = _scenario(tmp_path / "s", crash_fmu, 0) if (tmp_path / "s").mkdir() is None else None
+    assert main(["run", str(short), "--out", str(tmp_path / "out2"), "--quiet"]) == 0
+    assert kept == [0, 11]  # under the cap: kept, as always
