@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
-import traceback
-from typing import NoReturn
+import threading
+from typing import Any, NoReturn
 
 from kneecosim import __version__
 from kneecosim.app.commands import (
@@ -20,8 +21,7 @@ from kneecosim.app.commands import (
     register_run,
     register_sweep,
 )
-from kneecosim.errors import EXIT_FAILED, EXIT_INTERNAL, EXIT_USAGE, UsageError
-from kneecosim.orchestration.scenario import ScenarioError
+from kneecosim.errors import EXIT_USAGE, reported
 
 #: Modules that add sub-commands with ``register(subparsers)``.
 COMMAND_MODULES: list[str] = [
@@ -31,9 +31,6 @@ COMMAND_MODULES: list[str] = [
     "kneecosim.tools.identify",
     "kneecosim.tools.catalogue",
 ]
-
-#: Bad input: one line, exit status 2. Nothing else is (a KeyError, TypeError ... is a bug).
-BAD_INPUT = (ScenarioError, UsageError)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -61,8 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _one_line(text: object) -> str:
-    return " ".join(str(text).split())
+def _stop_as_interrupt(signum: int, frame: Any) -> None:
+    """SIGTERM / SIGHUP outside a run's own handling: as Ctrl-C (KeyboardInterrupt)."""
+    raise KeyboardInterrupt
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -70,32 +68,24 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     argv = [a for a in argv if a != "--debug"]  # accepted anywhere on the line
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for name in ("SIGTERM", "SIGHUP"):  # handled as Ctrl-C is (issue 13 item 5)
+            if hasattr(signal, name):
+                sig = getattr(signal, name)
+                previous[sig] = signal.signal(sig, _stop_as_interrupt)
     try:
-        parser = build_parser()
-        args = parser.parse_args(argv)
-        args.debug = debug
-        return int(args.func(args) or 0)
-    except BAD_INPUT as exc:
-        print(f"kneecosim: error: {_one_line(exc)}", file=sys.stderr)
-        if debug:
-            traceback.print_exc()
-        return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("kneecosim: interrupted", file=sys.stderr)
-        return EXIT_FAILED
-    except SystemExit as exc:  # argparse: --help, --version, usage errors
-        return exc.code if isinstance(exc.code, int) else int(exc.code is not None)
-    except BrokenPipeError:  # e.g. `kneecosim ... | head`
-        return EXIT_FAILED
-    except BaseException as exc:  # noqa: B036 - fault boundary: the last line against tracebacks
-        if debug:
-            traceback.print_exc()
-        print(
-            f"kneecosim: internal error: {type(exc).__name__}: {_one_line(exc)} "
-            "(rerun with --debug for the traceback)",
-            file=sys.stderr,
-        )
-        return EXIT_INTERNAL
+        return reported(lambda: _parse_and_dispatch(argv, debug), debug)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _parse_and_dispatch(argv: list[str], debug: bool) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    args.debug = debug
+    return int(args.func(args) or 0)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ from typing import Any
 from kneecosim.app.options import (
     ALGORITHMS,
     RunOptions,
+    claim_output_folder,
     load_any,
     load_params_file,
     make_output_folder,
@@ -22,7 +23,8 @@ from kneecosim.app.options import (
 )
 from kneecosim.app.progress import build_progress
 from kneecosim.app.resolve import fmu_resolver, known_fmus
-from kneecosim.errors import EXIT_FAILED, EXIT_OK, UsageError
+from kneecosim.errors import EXIT_FAILED, EXIT_OK, UsageError, reported
+from kneecosim.orchestration.run_folder import release_output_folder
 from kneecosim.orchestration.scenario import apply_overrides
 
 #: Run statuses that are no failure (see kneecosim.orchestration.runner.ENDED_NORMALLY).
@@ -145,6 +147,15 @@ def _print_outcome(summary: dict[str, Any], name: str, out: Path, debug: bool) -
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    """``kneecosim run``, in a supervised child process (see ``crash_guard``): a crashing
+    native FMU ends the child, not the command, which then reports the crash (exit 1)."""
+    from kneecosim.orchestration.crash_guard import supervise
+
+    debug = getattr(args, "debug", False)
+    return supervise(lambda: reported(lambda: _run(args), debug))
+
+
+def _run(args: argparse.Namespace) -> int:
     from kneecosim.orchestration.output_formats import OutputFormatError, check_formats
     from kneecosim.orchestration.runner import run_scenario
 
@@ -162,16 +173,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
     overrides = parse_overrides(args.set or [])
     out = Path(args.out) if args.out else Path("runs") / scenario.name
     make_output_folder(out)
-    summary = run_scenario(
-        scenario,
-        out,
-        fmu_resolver(args.build_dir),
-        overrides,
-        progress=not args.quiet and sys.stderr.isatty(),
-        abandon_hung_steps=True,
-        output_format=args.format,
-        figure_formats=figure_formats,
-    )
+    claim_output_folder(out)
+    try:
+        summary = run_scenario(
+            scenario,
+            out,
+            fmu_resolver(args.build_dir),
+            overrides,
+            progress=not args.quiet and sys.stderr.isatty(),
+            abandon_hung_steps=True,
+            output_format=args.format,
+            figure_formats=figure_formats,
+        )
+    finally:
+        release_output_folder(out)
     ok = _print_outcome(summary, scenario.name, out, getattr(args, "debug", False))
     return EXIT_OK if ok else EXIT_FAILED
 

@@ -266,6 +266,7 @@ def _keep_what_is_recorded(sc: Scenario, record: list[str]) -> dict[str, Any]:
         "metrics": kept,
         "criteria": [c for c in sc.criteria if c.metric not in dropped],
         "plot": sc.plot.model_copy(update={"panels": panels}),
+        "report": None,  # how `kneecosim report` shows the full run: not this one
     }
 
 
@@ -299,3 +300,21 @@ def make_output_folder(out: Path) -> None:
         reason = exc.strerror or str(exc)
         where = f" ({exc.filename})" if exc.filename and str(exc.filename) != str(out) else ""
         raise UsageError(f"--out {out}: cannot write the output folder: {reason}{where}") from None
+
+
+def claim_output_folder(out: Path) -> None:
+    """Lock ``out`` for this run (a second run into it: exit 2) and remove what an earlier run
+    left there, so that none of it passes for this run's outputs."""
+    from kneecosim.orchestration.run_folder import (
+        FolderInUse,
+        clear_previous_outputs,
+        lock_output_folder,
+    )
+
+    try:
+        lock_output_folder(out)
+        clear_previous_outputs(out)
+    except FolderInUse as exc:
+        raise UsageError(str(exc)) from None
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot use the output folder: {exc.strerror}") from None
