@@ -53,6 +53,8 @@ def fmu_resolver(build_dir: Path | None = None, force: bool = False):
     """Resolve a kneecosim FMU name to a built FMU, building it when missing or stale."""
     from kneecosim.fmus.build import ADAPTERS, build_fmu
 
+    check_build_dir(build_dir)
+
     def resolve(name: str) -> Path:
         if name not in ADAPTERS:
             raise ScenarioError(
@@ -64,8 +66,22 @@ def fmu_resolver(build_dir: Path | None = None, force: bool = False):
     return resolve
 
 
+def check_build_dir(build_dir: Path | None) -> None:
+    """``--build-dir`` must be a folder, or a path where one can be made (exit 2 otherwise)."""
+    if build_dir is None:
+        return
+    build_dir = Path(build_dir)
+    for folder in (build_dir, *build_dir.parents):
+        if folder.exists():
+            if not folder.is_dir():
+                raise UsageError(f"--build-dir {build_dir}: {folder} is a file, not a folder")
+            break
+
+
 def _cmd_build(args: argparse.Namespace) -> int:
     from kneecosim.fmus.build import ADAPTERS, build_all
+
+    check_build_dir(args.build_dir)
 
     names = args.names or sorted(ADAPTERS)
     unknown = [n for n in names if n not in ADAPTERS]

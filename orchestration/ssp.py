@@ -22,6 +22,7 @@ import argparse
 import atexit
 import hashlib
 import json
+import os
 import shutil
 import tempfile
 import zipfile
@@ -238,16 +239,30 @@ def export_ssp(scenario: Scenario, out: Path, resolve_fmu: Any) -> Path:
     resources = _resource_names(scenario, paths)
     ssd = build_ssd(scenario, paths, resources)
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-        zf.writestr(SSD_NAME, ssd)
-        written: set[str] = set()
-        for comp_name, res in resources.items():
-            if res not in written:
-                zf.write(paths[comp_name], f"resources/{res}")
-                written.add(res)
-    tmp.replace(out)
+    if out.is_dir():
+        raise ScenarioError(f"--out {out}: is a folder; give the .ssp file to write")
+    for folder in out.parents:
+        if folder.exists():
+            if not folder.is_dir():
+                raise ScenarioError(f"--out {out}: {folder} is a file, not a folder")
+            break
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+            zf.writestr(SSD_NAME, ssd)
+            written: set[str] = set()
+            for comp_name, res in resources.items():
+                if res not in written:
+                    zf.write(paths[comp_name], f"resources/{res}")
+                    written.add(res)
+        tmp.replace(out)
+    except OSError as exc:  # unwritable, under a file, a full disk: nothing left behind
+        if tmp.parent.is_dir():
+            tmp.unlink(missing_ok=True)
+        raise ScenarioError(
+            f"--out {out}: cannot write the package: {exc.strerror or exc}"
+        ) from None
     return out
 
 

@@ -1,0 +1,178 @@
+"""Issue 13, "exit 3 where exit 2 is promised" and "also": bad input is one line, exit 2.
+
+Malformed SSP packages, malformed sweep files, an ``export-ssp`` into a folder, under a file or
+into an unwritable place (leaving no temporary package), a ``--build-dir`` that is a file, an
+``export-ssp --set`` on an unknown variable (refused before anything is written), an FMI 1.0
+FMU, and a huge value quoted in an error (cut to a sane length).
+"""
+
+from __future__ import annotations
+
+import re
+import zipfile
+from pathlib import Path
+
+import pytest
+from test_faults import run_cli
+
+from kneecosim.orchestration.cli import MAX_MESSAGE
+
+
+@pytest.fixture()
+def knee_scenario(resolve, tmp_path) -> Path:
+    path = tmp_path / "s.toml"
+    path.write_text(
+        f'[simulation]\nstop_time = 0.01\nstep = 0.001\n[components.knee]\nfmu = "'
+        f'{resolve("KneeJoint")}"\nparameters = {{ phi0 = 0.3 }}\n'
+    )
+    return path
+
+
+def _expect_usage_error(argv: list[str], folder: Path, *needles: str):
+    outcome = run_cli(argv, folder / "unused", add_out=False)
+    assert outcome.code == 2, (outcome.code, outcome.stderr)
+    assert outcome.stderr.count("\n") == 1 and outcome.stderr.startswith("kneecosim: error: ")
+    for needle in needles:
+        assert needle in outcome.stderr, outcome.stderr
+    assert "Traceback" not in outcome.stderr
+    return outcome
+
+
+def _mutated_ssp(source: Path, dest: Path, pattern: bytes, replacement: bytes) -> Path:
+    with zipfile.ZipFile(source) as src, zipfile.ZipFile(dest, "w") as dst:
+        for info in src.infolist():
+            data = src.read(info.filename)
+            if info.filename == "SystemStructure.ssd":
+                changed = re.sub(pattern, replacement, data, count=1)
+                assert changed != data, pattern
+                data = changed
+            dst.writestr(info, data)
+    return dest
+
+
+@pytest.mark.parametrize(
+    "pattern, replacement, needle",
+    [
+        (rb'startTime="[^"]*"', b'startTime="abc"', "startTime"),
+        (rb'"simulation"', b'"simulation" oops', "not valid JSON"),
+        (rb'(<ssv:Real value=")[^"]*"', rb'\1abc"', "'abc' is not a number"),
+    ],
+    ids=["startTime-abc", "annotation-json", "ssv-value-abc"],
+)
+def test_malformed_ssp_packages(knee_scenario, tmp_path, pattern, replacement, needle):
+    good = tmp_path / "good.ssp"
+    assert run_cli(["export-ssp", str(knee_scenario), "--out", str(good)], good, False).code == 0
+    bad = _mutated_ssp(good, tmp_path / "bad.ssp", pattern, replacement)
+    _expect_usage_error(
+        ["run", str(bad), "--out", str(tmp_path / "o"), "--quiet"], tmp_path, needle
+    )
+
+
+def test_a_folder_named_like_a_package(tmp_path):
+    (tmp_path / "x.ssp").mkdir()
+    _expect_usage_error(["run", str(tmp_path / "x.ssp"), "--out", str(tmp_path / "o")], tmp_path)
+
+
+def _sweep_files(folder: Path, scenario: Path) -> Path:
+    (folder / "base.toml").write_text(scenario.read_text())
+    path = folder / "sw.toml"
+    path.write_text(
+        '[sweep]\nname = "x"\nbase = "base.toml"\n[[parameters]]\nname = "knee.phi0"\n'
+        "values = [0.1, 0.2]\n"
+    )
+    return path
+
+
+def test_malformed_sweep_invocations(knee_scenario, tmp_path):
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(bytes(range(256)) * 4)
+    _expect_usage_error(["sweep", str(binary), "--out", str(tmp_path / "o")], tmp_path, "binary")
+    (tmp_path / "folder.toml").mkdir()
+    _expect_usage_error(["sweep", str(tmp_path / "folder.toml")], tmp_path, "folder.toml")
+    sweep = _sweep_files(tmp_path, knee_scenario)
+    a_file = tmp_path / "a_file"
+    a_file.write_text("not a folder")
+    _expect_usage_error(
+        ["sweep", str(sweep), "--out", str(a_file), "--workers", "0"], tmp_path, f"--out {a_file}"
+    )
+
+
+@pytest.mark.parametrize("where", ["folder", "under-a-file", "unwritable"])
+def test_export_ssp_into_a_bad_out_leaves_nothing(knee_scenario, tmp_path, where):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    out = {
+        "folder": tmp_path / "pkg.ssp",
+        "under-a-file": a_file / "pkg.ssp",
+        "unwritable": Path("/sys/kneecosim_i13_pkg.ssp"),  # sysfs: refused even to root
+    }[where]
+    if where == "folder":
+        out.mkdir()
+    _expect_usage_error(["export-ssp", str(knee_scenario), "--out", str(out)], tmp_path, str(out))
+    assert not list(tmp_path.glob("*.tmp")) and not list(tmp_path.glob(".*.tmp"))
+
+
+@pytest.mark.parametrize("command", ["run", "export-ssp", "build"])
+def test_a_build_dir_that_is_a_file(tmp_path, command):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    scenario = tmp_path / "k.toml"
+    scenario.write_text(
+        '[simulation]\nstop_time = 0.01\nstep = 0.001\n[components.knee]\nfmu = "KneeJoint"\n'
+    )
+    argv = {
+        "run": ["run", str(scenario), "--out", str(tmp_path / "o")],
+        "export-ssp": ["export-ssp", str(scenario), "--out", str(tmp_path / "k.ssp")],
+        "build": ["build", "KneeJoint"],
+    }[command]
+    _expect_usage_error([*argv, "--build-dir", str(a_file)], tmp_path, "is a file, not a folder")
+
+
+def test_export_ssp_set_on_an_unknown_variable_writes_nothing(knee_scenario, tmp_path):
+    out = tmp_path / "set.ssp"
+    _expect_usage_error(
+        ["export-ssp", str(knee_scenario), "--out", str(out), "--set", "knee.gain=99"],
+        tmp_path,
+        "knee.gain",
+        "no variable 'gain'",
+    )
+    assert not out.exists() and not list(tmp_path.glob("*.tmp"))
+
+
+FMI1 = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="1.0" modelName="Old" modelIdentifier="Old"
+  guid="{8c4e810f-3df3-4a00-8276-176fa3c9f000}" numberOfContinuousStates="0"
+  numberOfEventIndicators="0">
+  <ModelVariables>
+    <ScalarVariable name="y" valueReference="0" causality="output"><Real/></ScalarVariable>
+  </ModelVariables>
+  <Implementation><CoSimulation_StandAlone><Capabilities/></CoSimulation_StandAlone>
+  </Implementation>
+</fmiModelDescription>
+"""
+
+
+def test_an_fmi_1_fmu_is_named_as_unsupported(tmp_path):
+    fmu = tmp_path / "Old.fmu"
+    with zipfile.ZipFile(fmu, "w") as zf:
+        zf.writestr("modelDescription.xml", FMI1)
+        zf.writestr("binaries/linux64/Old.so", b"\x7fELF not really")
+    scenario = tmp_path / "old.toml"
+    scenario.write_text(
+        f'[simulation]\nstop_time = 0.01\nstep = 0.001\n[components.old]\nfmu = "{fmu}"\n'
+    )
+    outcome = _expect_usage_error(
+        ["run", str(scenario), "--out", str(tmp_path / "o")], tmp_path, "FMI 1.0 is not supported"
+    )
+    assert "fmi2" not in outcome.stderr
+
+
+def test_a_huge_value_in_an_error_is_cut(knee_scenario, tmp_path):
+    huge = "x" * 5_000_000  # a 5 MB value quoted back in the message
+    outcome = _expect_usage_error(
+        ["run", str(knee_scenario), "--out", str(tmp_path / "o"), "--set", f"knee.phi0={huge}"],
+        tmp_path,
+        "characters cut",
+        "knee.phi0",
+    )
+    assert len(outcome.stderr) < MAX_MESSAGE + 200
