@@ -167,6 +167,15 @@ def fit_reduced(
     )
 
 
+def _silent_gains(fit: ReducedFitResult, fixed: dict[str, float]) -> dict[str, float]:
+    """Free gains sitting on their lower bound."""
+    return {
+        n: fit.value(n)
+        for n, (lo, _) in zip(REDUCED_PARAMETERS, REDUCED_BOUNDS, strict=True)
+        if n.startswith("gain") and n not in fixed and fit.value(n) <= lo * (1 + 1e-3)
+    }
+
+
 def identify_reduced(
     segments: Sequence[FitSegment],
     start: HillMuscleParams,
@@ -174,24 +183,21 @@ def identify_reduced(
     x0: Sequence[float] = START,
     label: str = "reduced step II fit",
 ) -> ReducedFitResult:
-    """``fit_reduced`` on all four factors, then pruned and refitted: a gain at its lower bound
-    is fixed there (a group this recording does not exercise); then, while a free shared
-    factor's relative standard error exceeds ``IDENTIFIED_RELATIVE_SE``, one of those is fixed at
-    1 (the literature value): the one whose fixing lowers the fit half's R^2 least (backward
-    elimination). Gains are never fixed otherwise (they are the scale); a weak
-    one is reported as not identified. The result says which were fixed."""
+    """``fit_reduced`` on all five factors, then pruned and refitted until every free factor is
+    kept for a reason. A gain at its lower bound is fixed there (a group this recording does not
+    exercise). While a free shared factor's relative standard error exceeds
+    ``IDENTIFIED_RELATIVE_SE``, one of those is fixed at 1 (the literature value): the one whose
+    fixing lowers the fit half's R^2 least (backward elimination). Gains are never fixed
+    otherwise (they are the scale); a weak one is reported as not identified. The result says
+    which were fixed."""
+    fixed: dict[str, float] = {}
     fit = fit_reduced(segments, start, lags, x0, label)
-    silent = {
-        n: fit.value(n)
-        for n, (lo, _) in zip(REDUCED_PARAMETERS, REDUCED_BOUNDS, strict=True)
-        if n.startswith("gain") and fit.value(n) <= lo * (1 + 1e-3)
-    }
-    fixed = dict(silent)
-    if len(fixed) == 2:
-        return fit  # no group gives torque: nothing left to prune
-    if fixed:
-        fit = fit_reduced(segments, start, lags, fit.values, label, fixed)
     while True:
+        silent = _silent_gains(fit, fixed)
+        if silent and len(fixed | silent) < len(REDUCED_PARAMETERS):
+            fixed |= silent
+            fit = fit_reduced(segments, start, lags, fit.values, label, fixed)
+            continue
         weak = [
             name
             for name, se in zip(fit.names, fit.relative_std, strict=True)

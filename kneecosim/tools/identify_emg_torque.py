@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from kneecosim.tools.identify_io import IdentifyError, fmt, muscle_entries, write_params
+from kneecosim.tools.identify_muscles import print_muscles
 
 GAIT_REFUSAL = (
     "gait recording (marcha): inverse dynamics of the shank alone is wrong in stance and the "
@@ -96,6 +97,7 @@ def _print_half(prep, half) -> None:
         f"    full step II set (32 parameters): {weak} with s.e. > 100 %, "
         f"{len(full.at_bounds)} at a bound: fitted curves, not muscle properties"
     )
+    print_muscles(full, indent="      ")
     print(
         f"    extensions beyond [AAN]: real-time lead T = {half.lead * 1e3:.0f} ms, "
         f"offline electromechanical delay d = {half.emd * 1e3:.0f} ms (both chosen on the fit half)"
@@ -134,6 +136,15 @@ def _summary(prep, halves, figure: Path) -> dict[str, Any]:
             "literature_gain": half.literature_gain[0],
             "literature_unscaled_rms": half.literature_unscaled_rms,
             "full_at_bounds": list(half.full.at_bounds),
+            "full": {
+                name: [
+                    {"value": v, "relative_se": se if math.isfinite(se) else None}
+                    for v, se in zip(
+                        getattr(half.full.params, name), half.full.relative_std[name], strict=True
+                    )
+                ]
+                for name in half.full.relative_std
+            },
             "lead_s": half.lead,
             "emd_s": half.emd,
         }

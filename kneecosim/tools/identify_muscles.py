@@ -206,15 +206,18 @@ def cmd_muscles(args: argparse.Namespace) -> int:
     return 0
 
 
-def print_muscles(res) -> None:
+def print_muscles(res, indent: str = "  ") -> None:
+    """Per-muscle table of the step II values with their relative standard errors."""
     from kneecosim.models.geometry import MUSCLE_NAMES
     from kneecosim.models.identification import STEP_II_PARAMETERS
 
-    print("  muscle  l_s_t (m)        l_o_m (m)        F_max (N)        S_c     (+- relative s.e.)")
+    print(
+        f"{indent}muscle  l_s_t (m)        l_o_m (m)        F_max (N)        S_c     (+- rel. s.e.)"
+    )
     for j, m in enumerate(MUSCLE_NAMES):
         cells = []
         for name in STEP_II_PARAMETERS:
             rel = res.relative_std[name][j]
             shown = "fixed" if math.isnan(rel) else (">100%" if rel > 1 else f"{rel:.0%}")
             cells.append(f"{getattr(res.params, name)[j]:8.4g} {shown:>6}")
-        print(f"  {m:6s}  " + "  ".join(cells))
+        print(f"{indent}{m:6s}  " + "  ".join(cells))
