@@ -22,7 +22,7 @@ from kneecosim.app.options import (
     with_run_options,
 )
 from kneecosim.app.progress import build_progress
-from kneecosim.app.resolve import fmu_resolver, known_fmus
+from kneecosim.app.resolve import check_build_dir, fmu_resolver, known_fmus
 from kneecosim.errors import EXIT_FAILED, EXIT_OK, UsageError, reported
 from kneecosim.orchestration.run_folder import release_output_folder
 from kneecosim.orchestration.scenario import apply_overrides
@@ -36,6 +36,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
     from kneecosim.fmus.build import build_all
     from kneecosim.fmus.native_fmu import NativeBuildError
 
+    check_build_dir(args.build_dir)
     known = known_fmus()
     names = args.names or known
     unknown = [n for n in names if n not in known]

@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+from kneecosim.errors import UsageError
 from kneecosim.orchestration.scenario import ScenarioError
 
 
@@ -29,6 +30,8 @@ def fmu_resolver(build_dir: Path | None = None, force: bool = False) -> Callable
     """
     from kneecosim.fmus.build import ADAPTERS, build_fmu
 
+    check_build_dir(build_dir)
+
     def resolve(name: str) -> Path:
         if name not in ADAPTERS:
             raise ScenarioError(
@@ -38,6 +41,18 @@ def fmu_resolver(build_dir: Path | None = None, force: bool = False) -> Callable
         return build_fmu(name, build_dir, force)
 
     return resolve
+
+
+def check_build_dir(build_dir: Path | None) -> None:
+    """``--build-dir`` must be a folder, or a path where one can be made (exit 2 otherwise)."""
+    if build_dir is None:
+        return
+    build_dir = Path(build_dir)
+    for folder in (build_dir, *build_dir.parents):
+        if folder.exists():
+            if not folder.is_dir():
+                raise UsageError(f"--build-dir {build_dir}: {folder} is a file, not a folder")
+            break
 
 
 def known_fmus() -> list[str]:
