@@ -14,6 +14,11 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from kneecosim import __version__
+from kneecosim.orchestration.native import (
+    add_native_argument,
+    apply_native,
+    native_build_names,
+)
 from kneecosim.orchestration.scenario import (
     ScenarioError,
     apply_overrides,
@@ -84,6 +89,8 @@ def _cmd_build(args: argparse.Namespace) -> int:
     check_build_dir(args.build_dir)
 
     names = args.names or sorted(ADAPTERS)
+    if args.native:
+        names = native_build_names(args.names)
     unknown = [n for n in names if n not in ADAPTERS]
     if unknown:
         raise UsageError(
@@ -185,6 +192,7 @@ def _run(args: argparse.Namespace) -> int:
     except OutputFormatError as exc:
         raise UsageError(str(exc)) from None
     scenario = apply_stop_time(load_any(Path(args.scenario)), args.stop_time)
+    scenario = apply_native(scenario, args.native)
     for params_file in args.params or []:  # like the scenario file's own values: later
         # files, then a case's set, then --set win
         scenario = apply_overrides(
@@ -271,6 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("names", nargs="*", help="FMU names (default: all)")
     p.add_argument("--build-dir", type=Path, default=None, help="where to put the .fmu files")
     p.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    add_native_argument(p, "build")
     p.set_defaults(func=_cmd_build)
 
     p = sub.add_parser("run", help="run a co-simulation scenario")
@@ -287,6 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_output_arguments(p)
+    add_native_argument(p, "run")
     p.set_defaults(func=_cmd_run)
 
     for name in COMMAND_MODULES:

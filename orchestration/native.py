@@ -45,3 +45,33 @@ def describe(swapped: dict[str, str]) -> str:
     if not swapped:
         return "native: no component of this scenario has a native twin"
     return "native: " + ", ".join(f"{inst} -> {twin}" for inst, twin in swapped.items())
+
+
+# -- command line: the --native option of build, run and export-ssp ------------------------------
+NATIVE_HELP = {
+    "build": "build the native C FMUs (every block's twin; with NAMES, the twins of those)",
+    "run": "run every block that has a native C twin as that twin (no Python in those FMUs)",
+    "export-ssp": "package the native C twins in place of the Python FMUs",
+}
+
+
+def add_native_argument(parser: Any, command: str) -> None:
+    """``--native`` for ``build``, ``run`` or ``export-ssp``."""
+    parser.add_argument("--native", action="store_true", help=NATIVE_HELP[command])
+
+
+def native_build_names(names: list[str]) -> list[str]:
+    """``build --native [NAMES]``: the twins of NAMES (a twin's own name stays), or all."""
+    return [native_name(n) for n in names] if names else native_names()
+
+
+def apply_native(scenario: Any, native: bool) -> Any:
+    """``run --native`` / ``export-ssp --native``: the scenario with the twins swapped in (one
+    line on stderr says which), or the scenario itself."""
+    import sys
+
+    if not native:
+        return scenario
+    scenario, swapped = native_scenario(scenario)
+    print(describe(swapped), file=sys.stderr)
+    return scenario

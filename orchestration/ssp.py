@@ -250,9 +250,11 @@ def load_ssp(path: str | Path) -> Scenario:
 # -- command line --------------------------------------------------------------------------------
 def _cmd_export(args: argparse.Namespace) -> int:
     from kneecosim.orchestration.cli import apply_stop_time, fmu_resolver, load_any, parse_overrides
+    from kneecosim.orchestration.native import apply_native
     from kneecosim.orchestration.scenario import apply_overrides
 
     scenario = apply_stop_time(load_any(Path(args.scenario)), args.stop_time)
+    scenario = apply_native(scenario, args.native)
     if args.algorithm:
         sim = scenario.simulation.model_copy(update={"algorithm": args.algorithm})
         scenario = scenario.replaced(simulation=sim)
@@ -265,6 +267,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 def register(subparsers: Any) -> None:
     from kneecosim.orchestration.cli import add_override_arguments
+    from kneecosim.orchestration.native import add_native_argument
 
     p = subparsers.add_parser(
         "export-ssp",
@@ -282,4 +285,5 @@ def register(subparsers: Any) -> None:
         help="coupling to record in the package (default: the scenario's)",
     )
     p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")
+    add_native_argument(p, "export-ssp")
     p.set_defaults(func=_cmd_export)

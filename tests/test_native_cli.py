@@ -1,0 +1,74 @@
+"""``--native`` on the command line (issue 16): build the twins, run a scenario with them,
+package them in an SSP."""
+
+from __future__ import annotations
+
+import csv
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kneecosim.fmus.build import PACKAGE_ROOT
+from kneecosim.fmus.native_fmu import find_compiler
+from kneecosim.orchestration.cli import main
+from kneecosim.orchestration.native import native_names
+
+pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
+
+FES_STEP = PACKAGE_ROOT / "scenarios" / "fes_step.toml"
+
+
+@pytest.fixture(scope="module")
+def build_dir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("fmus")
+
+
+def column(path: Path, name: str) -> np.ndarray:
+    with path.open() as f:
+        rows = list(csv.reader(row for row in f if not row.startswith("#")))
+    index = rows[0].index(name)
+    return np.array([float(r[index]) for r in rows[1:]])
+
+
+def test_build_native_builds_every_twin(build_dir, capsys):
+    assert main(["build", "--native", "--build-dir", str(build_dir)]) == 0
+    built = [Path(line).stem for line in capsys.readouterr().out.split()]
+    assert built == native_names() and len(built) >= 7
+    assert main(["build", "--native", "Stimulator", "--build-dir", str(build_dir)]) == 0
+    assert Path(capsys.readouterr().out.strip()).name == "StimulatorC.fmu"
+
+
+def test_run_native_gives_the_python_result(build_dir, tmp_path, capsys):
+    common = [str(FES_STEP), "--stop-time", "6.0", "--build-dir", str(build_dir), "--quiet"]
+    assert main(["run", *common, "--out", str(tmp_path / "py")]) == 0
+    assert main(["run", *common, "--native", "--out", str(tmp_path / "c")]) == 0
+    err = capsys.readouterr().err
+    assert "native: " in err and "knee -> KneeJointC" in err and "muscle -> DemarQuadricepsC" in err
+    py = column(tmp_path / "py" / "results.csv", "knee.phi")
+    c = column(tmp_path / "c" / "results.csv", "knee.phi")
+    assert len(py) == len(c) > 100 and np.max(np.abs(py - c)) <= 1e-6
+
+
+def test_export_ssp_native_packages_the_twins(build_dir, tmp_path):
+    out = tmp_path / "fes_step.ssp"
+    assert (
+        main(
+            [
+                "export-ssp",
+                str(FES_STEP),
+                "--native",
+                "--out",
+                str(out),
+                "--build-dir",
+                str(build_dir),
+            ]
+        )
+        == 0
+    )
+    with zipfile.ZipFile(out) as zf:
+        names = zf.namelist()
+    assert any(n.endswith("KneeJointC.fmu") for n in names)
+    assert any(n.endswith("DemarQuadricepsC.fmu") for n in names)
+    assert not any(n.endswith("/KneeJoint.fmu") or n == "resources/KneeJoint.fmu" for n in names)
