@@ -1,0 +1,112 @@
+"""Benchmark of the native C twins (issue 16), printed side by side; not part of the test suite.
+
+    python bench/bench_native.py [--cycles 100] [--repeat 3]
+
+1. Every native FMU in a C host with an EMPTY environment (no Python anywhere): ``--cycles``
+   whole load - instantiate - step 0.2 s - free - exit cycles, each a new process; and
+   ``ldd`` of its binary (libpython must not appear).
+2. Whole scenarios, the Python FMUs against ``--native`` (every block with a twin swapped),
+   through the same Python master: CPU time of the run, real-time factor, and the largest
+   |delta knee.phi| between the two runs. Best of ``--repeat``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+
+from kneecosim.fmus.build import PACKAGE_ROOT, build_fmu
+from kneecosim.orchestration.doctor import run_in_c_host
+from kneecosim.orchestration.native import native_names, native_scenario
+from kneecosim.orchestration.runner import run_single
+from kneecosim.orchestration.scenario import load_scenario
+
+SCENARIOS = ("fes_step", "fes_disturbance", "aan_assist", "aan_resist")
+
+
+def host_cycles(fmu: Path, cycles: int, build_dir: Path) -> tuple[int, str]:
+    """(successful cycles, ldd verdict) of one native FMU in the C host with env -i."""
+    md = fmpy.read_model_description(str(fmu))
+    outputs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    ok = 0
+    for _ in range(cycles):
+        result = run_in_c_host(fmu, 0.2, 1e-3, {}, outputs[:2], {}, build_dir)
+        ok += result.returncode == 0 and len(result.stdout.split()) == 201
+    with tempfile.TemporaryDirectory() as tmp, zipfile.ZipFile(fmu) as zf:
+        binary = next(n for n in zf.namelist() if n.startswith("binaries/"))
+        zf.extract(binary, tmp)
+        if shutil.which("ldd") is None:
+            return ok, "ldd not installed"
+        linked = subprocess.run(["ldd", os.path.join(tmp, binary)], capture_output=True, text=True)
+    libs = [line.split()[0] for line in linked.stdout.splitlines() if line.strip()]
+    verdict = "libpython LINKED" if any("python" in lib for lib in libs) else "no libpython"
+    return ok, f"{verdict} ({', '.join(libs)})"
+
+
+def scenario_times(name: str, build_dir: Path, repeat: int) -> dict[str, float]:
+    scenario = load_scenario(PACKAGE_ROOT / "scenarios" / f"{name}.toml")
+    native, _ = native_scenario(scenario)
+
+    def resolve(fmu: str) -> Path:
+        return build_fmu(fmu, build_dir)
+
+    best: dict[str, float] = {}
+    phis: dict[str, np.ndarray] = {}
+    for label, sc in (("python", scenario), ("native", native)):
+        run_single(sc, None, resolve)  # warm: FMUs built, caches filled
+        for _ in range(repeat):
+            t0 = time.process_time()
+            summary, data = run_single(sc, None, resolve)
+            cpu = time.process_time() - t0
+            if summary["status"] != "ok":
+                raise RuntimeError(f"{name} {label}: {summary.get('message')}")
+            best[label] = min(best.get(label, float("inf")), cpu)
+            phis[label] = data["knee.phi"]
+    simulated = scenario.stop_time - scenario.start_time
+    return {
+        "simulated": simulated,
+        "python": best["python"],
+        "native": best["native"],
+        "dphi": float(np.max(np.abs(phis["python"] - phis["native"]))),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cycles", type=int, default=100)
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--build-dir", type=Path, default=PACKAGE_ROOT / "build" / "fmus")
+    args = parser.parse_args()
+
+    print(f"1. C host, empty environment, {args.cycles} load-step-free-exit cycles each")
+    for name in native_names():
+        fmu = build_fmu(name, args.build_dir)
+        ok, ldd = host_cycles(fmu, args.cycles, args.build_dir)
+        size = fmu.stat().st_size / 1024
+        print(f"   {name:22s} {ok:4d}/{args.cycles}  {size:6.1f} KiB  {ldd}")
+
+    print(f"\n2. Scenarios through the Python master, CPU time (best of {args.repeat})")
+    print(
+        f"   {'scenario':16s} {'sim s':>6s} {'python s':>9s} {'native s':>9s} "
+        f"{'speed-up':>8s} {'native x real time':>18s} {'max |dphi| rad':>15s}"
+    )
+    for name in SCENARIOS:
+        r = scenario_times(name, args.build_dir, args.repeat)
+        print(
+            f"   {name:16s} {r['simulated']:6.1f} {r['python']:9.3f} {r['native']:9.3f} "
+            f"{r['python'] / r['native']:8.2f} {r['simulated'] / r['native']:18.1f} "
+            f"{r['dphi']:15.3g}"
+        )
+
+
+if __name__ == "__main__":
+    main()
