@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from kneecosim.app.native import add_native_argument, apply_native, native_build_names
 from kneecosim.app.options import (
     ALGORITHMS,
     RunOptions,
@@ -38,7 +39,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
     check_build_dir(args.build_dir)
     known = known_fmus()
-    names = args.names or known
+    names = native_build_names(args.names) if args.native else (args.names or known)
     unknown = [n for n in names if n not in known]
     if unknown:
         raise UsageError(f"unknown FMU(s) {', '.join(unknown)} (known: {', '.join(known)})")
@@ -60,6 +61,7 @@ def register_build(sub: Any) -> None:
     p.add_argument("--build-dir", type=Path, default=None, help="where to put the .fmu files")
     p.add_argument("--force", action="store_true", help="rebuild even if up to date")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_native_argument(p, "build")
     p.set_defaults(func=_cmd_build)
 
 
@@ -166,6 +168,7 @@ def _run(args: argparse.Namespace) -> int:
     except OutputFormatError as exc:
         raise UsageError(str(exc)) from None
     scenario = with_run_options(load_any(args.scenario), RunOptions.from_arguments(args))
+    scenario = apply_native(scenario, args.native)
     for params_file in args.params or []:  # like the scenario file's own values: later
         # files, then a case's set, then --set win
         scenario = apply_overrides(
@@ -210,6 +213,7 @@ def register_run(sub: Any) -> None:
     p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_output_arguments(p)
+    add_native_argument(p, "run")
     p.set_defaults(func=_cmd_run)
 
 
@@ -219,6 +223,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
     options = RunOptions(stop_time=args.stop_time, algorithm=args.algorithm)
     scenario = with_run_options(load_any(args.scenario), options)
+    scenario = apply_native(scenario, args.native)
     scenario = apply_overrides(scenario, parse_overrides(args.set or []))
     out = Path(args.out) if args.out else Path(args.scenario).with_suffix(".ssp")
     export_ssp(scenario, out, fmu_resolver(args.build_dir))
@@ -243,6 +248,7 @@ def register_export_ssp(sub: Any) -> None:
         help="coupling to record in the package (default: the scenario's)",
     )
     p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")
+    add_native_argument(p, "export-ssp")
     p.set_defaults(func=_cmd_export)
 
 
