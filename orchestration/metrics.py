@@ -223,7 +223,7 @@ def passes(
         return False
     if low is not None and not (value > low if strict else value >= low):
         return False
-    return high is None or (value < high if strict else value <= high)
+    return bool(high is None or (value < high if strict else value <= high))
 
 
 def criteria_for_case(criteria: list[Criterion], case: str | None) -> list[Criterion]:

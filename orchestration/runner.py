@@ -9,6 +9,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from kneecosim.orchestration import crash_guard
+from kneecosim.orchestration.limits import plan_recording
 from kneecosim.orchestration.master import FmuResolver, RunResult, System
 from kneecosim.orchestration.metrics import (
     MetricError,
@@ -32,14 +34,14 @@ ENDED_NORMALLY = ("ok", "terminated")
 def _progress_bar(scenario: Scenario, enabled: bool) -> tuple[Callable[[float], None] | None, Any]:
     if not enabled:
         return None, None
-    from tqdm import tqdm
+    from tqdm.auto import tqdm  # a widget in a notebook, text in a terminal
 
     total = scenario.stop_time - scenario.start_time
     bar = tqdm(
         total=round(total, 6),
         unit="sim s",
         desc=scenario.name,
-        leave=False,
+        leave=True,  # the finished bar stays: how long the run took
         bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s "
         "[{elapsed}<{remaining}]",
         file=sys.stderr,
@@ -99,7 +101,7 @@ def _abandon(
         try:
             result = make_result()
             recorder.close()  # whole rows: the main thread is stuck inside the FMU, not writing
-            summary = _summary(scenario, system, result, len(recorder.rows))
+            summary = _summary(scenario, system, result, recorder.count)
             if out_dir is not None:
                 _write_outputs(out_dir, recorder, system, fmt)
                 write_summary(out_dir / "summary.json", summary)
@@ -108,6 +110,7 @@ def _abandon(
             for fmu in system.files:
                 fmu.cleanup()
         finally:
+            crash_guard.report_exit(1)  # an exit on purpose, not a crash
             os._exit(1)  # the stuck step cannot be freed; the process ends with it
 
     return on_hang
@@ -151,8 +154,10 @@ def run_single(
                 f"{'have' if len(missing) > 1 else 'has'} no start value (the FMU gets NaN)"
             )
         check_recorded(scenario, system.recorded_names)
+        keep = plan_recording(scenario, len(system.recorded_names), output_format, out_dir)
         streamed = out_dir / "results.csv" if out_dir and output_format == "csv" else None
-        recorder = Recorder(streamed, system.recorded_names)
+        recorder = Recorder(streamed, system.recorded_names, keep=keep)
+        crash_guard.announce_run(scenario, out_dir, recorder.names, list(system.components))
     except BaseException:
         system.free()
         raise
@@ -169,10 +174,12 @@ def run_single(
         try:
             if out_dir is not None:  # whatever ended the run: the rows recorded and their units
                 _write_outputs(out_dir, recorder, system, output_format)
+        except OSError as exc:  # a full disk: the rows streamed so far stay; say what is missing
+            warn(f"cannot write the outputs in {out_dir}: {exc.strerror or exc}")
         finally:
             system.free()
     data = recorder.arrays()
-    summary = _summary(scenario, system, result, len(recorder.rows))
+    summary = _summary(scenario, system, result, recorder.count)
     metric_error = None
     if result.status in ENDED_NORMALLY:
         try:
@@ -181,11 +188,12 @@ def run_single(
             criteria = criteria_for_case(scenario.criteria, None)  # a case's were chosen
             summary["criteria"] = evaluate_criteria(criteria, metrics)
             summary["all_criteria_passed"] = all(c["passed"] for c in summary["criteria"])
-        except MetricError as exc:  # e.g. no samples in a metric's window
+        except MetricError as exc:  # a declaration the data cannot meet; anything else is a bug
             metric_error = ScenarioError(f"{scenario.where}: metrics/criteria: {exc}")
             summary["metrics_error"] = str(metric_error)
     if out_dir is not None:
         write_summary(out_dir / "summary.json", summary)
+        crash_guard.announce_done(out_dir)
     if metric_error is not None:
         raise metric_error
     return summary, data
@@ -245,15 +253,16 @@ def run_scenario(
         }
         write_summary(out_dir / "summary.json", summary)
     if figure and scenario.plot.panels and runs:
-        try:
-            from kneecosim.orchestration.plotting import plot_runs  # matplotlib: only when drawing
+        from kneecosim.orchestration.plotting import plot_runs  # matplotlib: only when drawing
 
-            png = plot_runs(scenario.plot.layout(), runs, out_dir / "figure.png", figure_formats)
-            summary["figure"] = str(png)
-        except Exception as exc:  # noqa: BLE001 - a bad figure must not lose the results
-            problem = f"{type(exc).__name__}: {exc}"
-            if summary["status"] in ENDED_NORMALLY:
-                raise ScenarioError(f"{scenario.where}: [plot]: {problem}") from exc
-            warn(f"{scenario.where}: no figure of the failed run ({type(exc).__name__}: {exc})")
+        layout = scenario.plot.layout()
+        if summary["status"] in ENDED_NORMALLY:  # the results are written: a failure is a bug
+            summary["figure"] = str(plot_runs(layout, runs, out_dir / "figure.png", figure_formats))
+        else:
+            try:
+                png = plot_runs(layout, runs, out_dir / "figure.png", figure_formats)
+                summary["figure"] = str(png)
+            except Exception as exc:  # noqa: BLE001 - fault boundary: a failed run's rows
+                warn(f"{scenario.where}: no figure of the failed run ({type(exc).__name__}: {exc})")
         write_summary(out_dir / "summary.json", summary)
     return summary
