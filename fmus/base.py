@@ -102,41 +102,18 @@ def _guarded(call: str, fallback: Callable[..., Any] | None = None) -> Callable[
     return wrap
 
 
-_ENTRY_NAMESPACES: list[dict[str, Any]] = []
-
-
-def _hold_entry_namespace(resources: str | None) -> None:
-    """One more reference to the FMU entry module's namespace, for the next instantiation.
-
-    pythonfmu 0.7's loader releases a reference it does not own to the namespace of the module
-    named in resources/slavemodule.txt, once per instantiation; without this, a second instance
-    of an FMU in one process, or the interpreter's exit in a C host, touches freed memory.
-    """
-    if not resources:
-        return
-    import sys
-    from pathlib import Path
-
-    try:
-        name = (Path(resources) / "slavemodule.txt").read_text().strip()
-    except OSError:
-        return
-    module = sys.modules.get(name)
-    if module is not None:
-        _ENTRY_NAMESPACES.append(module.__dict__)
-
-
 class BlockAdapter(Fmi2Slave):
     """Base of every kneecosim FMU: declare ``VARIABLES``, implement ``setup`` and ``advance``."""
 
     VARIABLES: ClassVar[tuple[Var, ...]] = ()
     MODEL_DESCRIPTION: ClassVar[str] = ""
+    #: False for a block that must be stepped at one fixed period (canHandleVariable...=false).
+    VARIABLE_STEP: ClassVar[bool] = True
     author = "kneecosim"
     license = "MIT"
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        _hold_entry_namespace(kwargs.get("resources"))
         self.description = self.MODEL_DESCRIPTION
         for var in self.VARIABLES:
             setattr(self, var.name, var.start)

@@ -1,9 +1,12 @@
-"""Build the kneecosim FMUs with pythonfmu (``kneecosim build``).
+"""Build the kneecosim FMUs (FMI 2.0 or 3.0 co-simulation) into a build folder.
 
-Each FMU bundles its own copy of the ``kneecosim`` package (models + fmus) in ``resources/``, so
-it runs wherever a Python with numpy, scipy, daqp and control is found; its entry module has a
-distinctive top-level name (``kneecosim_fmu_<Name>``) so that FMUs sharing one interpreter do not
-collide in ``sys.modules``. A build is skipped when the FMU on disk was made from identical sources.
+A Python FMU is its adapter class (``kneecosim.fmus.<module>``), the kneecosim package bundled
+in ``resources/`` and kneecosim's own loader binary (:mod:`kneecosim.fmus.python_fmu`), so it
+runs wherever a Python with numpy, scipy, daqp, control and pythonfmu is found (by default the
+Python that built it); its entry module has a distinctive top-level name
+(``kneecosim_fmu_<Name>``) so that FMUs sharing one interpreter do not collide in
+``sys.modules``. A build is skipped when the FMU on disk was made from identical sources.
+FMI 3.0 FMUs go to ``<build folder>/fmi3/``.
 """
 
 from __future__ import annotations
@@ -11,23 +14,15 @@ from __future__ import annotations
 import hashlib
 import importlib
 import os
-import shutil
 import sys
-import tempfile
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from pathlib import Path
 
 import pythonfmu
-from pythonfmu.builder import FmuBuilder
 
-from kneecosim.fmus.model_description import postprocess_fmu
-
-PACKAGE_ROOT = Path(__file__).resolve().parent.parent  # holds kneecosim/, models/, fmus/
-SOURCE_DIRS = {
-    "": PACKAGE_ROOT / "kneecosim",
-    "models": PACKAGE_ROOT / "models",
-    "fmus": PACKAGE_ROOT / "fmus",
-}
+#: The repository root in a source checkout (scenarios/ live there); FMU sources are read
+#: through importlib.resources, never from here.
+PACKAGE_ROOT = Path(__file__).resolve().parent.parent
 
 #: FMU name -> "module:Class" of its adapter (modules under kneecosim.fmus).
 ADAPTERS: dict[str, str] = {
@@ -45,15 +40,25 @@ ADAPTERS: dict[str, str] = {
 #: Native C FMUs: name -> C source in fmus/native/; its interface is its ADAPTERS entry's Vars.
 NATIVE_SOURCES: dict[str, str] = {"KneeJointC": "knee_joint.c"}
 
+#: Capability flags every FMU declares. needsExecutionTool: a Python FMU runs only where a
+#: Python with the run-time packages is installed (an execution environment outside the FMU);
+#: the native KneeJointC needs nothing (native_fmu sets false).
 BUILD_OPTIONS = dict(
-    needsExecutionTool=False,
+    needsExecutionTool=True,
     canGetAndSetFMUstate=True,
     canSerializeFMUstate=True,
     canHandleVariableCommunicationStepSize=True,
 )
 
-#: Hooks run on each built FMU (path, adapter class), in order.
-POSTPROCESSORS: list[Callable[[Path, type], None]] = [postprocess_fmu]
+FMI_VERSIONS = ("2.0", "3.0")
+
+
+def build_options(cls: type) -> dict[str, bool]:
+    """BUILD_OPTIONS for one adapter: a fixed-step block (``VARIABLE_STEP = False``, e.g. a
+    sampled controller) says it cannot handle a variable communication step."""
+    options = dict(BUILD_OPTIONS)
+    options["canHandleVariableCommunicationStepSize"] = bool(getattr(cls, "VARIABLE_STEP", True))
+    return options
 
 
 def default_build_dir() -> Path:
@@ -77,87 +82,87 @@ def adapter_class(name: str) -> type:
     return getattr(module, class_name)
 
 
-def _source_files() -> list[Path]:
-    """What goes into an FMU: kneecosim/*.py (not its sub-packages) and all of models/, fmus/."""
-    files: list[Path] = []
-    for sub, folder in SOURCE_DIRS.items():
-        found = folder.rglob("*") if sub else folder.glob("*.py")
-        files += sorted(
-            p
-            for p in found
-            if p.is_file() and p.suffix in (".py", ".c", ".h") and "__pycache__" not in p.parts
-        )
-    return files
+def source_hash(fmi_version: str = "2.0") -> str:
+    """sha256 of everything an FMU is made from: the bundled package, the loader and native
+    sources, the Python that builds it and the pythonfmu version."""
+    from kneecosim.fmus.python_fmu import (
+        _native_bytes,
+        bundled_sources,
+        loader_sources,
+        python_settings,
+    )
 
-
-def source_hash() -> str:
-    digest = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n".encode())
-    for path in _source_files():
-        digest.update(str(path.relative_to(PACKAGE_ROOT)).encode())
-        digest.update(path.read_bytes())
+    digest = hashlib.sha256(f"pythonfmu {pythonfmu.__version__} fmi {fmi_version}\n".encode())
+    digest.update(repr(sorted(python_settings().items())).encode())
+    for path, data in bundled_sources().items():
+        digest.update(path.encode() + b"\0" + data)
+    for name, data in loader_sources(fmi_version).items():
+        digest.update(name.encode() + b"\0" + data)
+    for source in NATIVE_SOURCES.values():
+        digest.update(_native_bytes(source))
     return digest.hexdigest()
 
 
-def _stage_package(dest: Path) -> Path:
-    """Lay out an importable ``kneecosim`` package (models + fmus) under dest."""
-    pkg = dest / "kneecosim"
-    for sub, folder in SOURCE_DIRS.items():
-        target = pkg / sub if sub else pkg
-        target.mkdir(parents=True, exist_ok=True)
-        for path in folder.iterdir():
-            if path.is_file() and path.suffix == ".py":
-                shutil.copy2(path, target / path.name)
-            elif path.is_dir() and path.name != "__pycache__" and sub:
-                shutil.copytree(
-                    path, target / path.name, ignore=shutil.ignore_patterns("__pycache__")
-                )
-    return pkg
+def fmu_path_for(name: str, build_dir: Path, fmi_version: str = "2.0") -> Path:
+    """Where ``build_fmu`` puts an FMU: ``<dir>/<Name>.fmu``, FMI 3.0 in ``<dir>/fmi3/``."""
+    folder = build_dir / "fmi3" if str(fmi_version).startswith("3") else build_dir
+    return folder / f"{name}.fmu"
 
 
-def build_fmu(name: str, build_dir: Path | None = None, force: bool = False) -> Path:
+def build_fmu(
+    name: str, build_dir: Path | None = None, force: bool = False, fmi_version: str = "2.0"
+) -> Path:
     """Build one FMU (if stale) and return its path."""
+    from kneecosim.fmus.python_fmu import build_python_fmu
+
+    fmi_version = "3.0" if str(fmi_version).startswith("3") else "2.0"
     cls = adapter_class(name)
     build_dir = Path(build_dir or default_build_dir())
-    build_dir.mkdir(parents=True, exist_ok=True)
-    fmu_path = build_dir / f"{name}.fmu"
-    stamp = build_dir / f"{name}.fmu.sha256"
-    wanted = source_hash()
+    fmu_path = fmu_path_for(name, build_dir, fmi_version)
+    fmu_path.parent.mkdir(parents=True, exist_ok=True)
+    stamp = fmu_path.with_name(fmu_path.name + ".sha256")
+    wanted = source_hash(fmi_version)
     if not force and fmu_path.exists() and stamp.exists() and stamp.read_text() == wanted:
         return fmu_path
     if name in NATIVE_SOURCES:
+        if fmi_version != "2.0":
+            raise ValueError(f"{name} is a native FMI 2.0 FMU; it has no FMI 3.0 build")
         from kneecosim.fmus.native_fmu import build_native_fmu
 
         build_native_fmu(name, cls, NATIVE_SOURCES[name], fmu_path)
-        stamp.write_text(wanted)
-        return fmu_path
-    with tempfile.TemporaryDirectory(prefix="kneecosim_build_") as tmp:
-        tmp_path = Path(tmp)
-        pkg = _stage_package(tmp_path / "stage")
+    else:
         module_name, class_name = ADAPTERS[name].split(":")
-        script = tmp_path / f"kneecosim_fmu_{name}.py"
-        script.write_text(
-            f'"""Entry module of the kneecosim {name} FMU."""\n'
+        module = f"kneecosim_fmu_{name}"
+        source = (
+            f'"""Entry module of the kneecosim {name} FMU (imported by its loader)."""\n'
             f"from kneecosim.fmus.{module_name} import {class_name}  # noqa: F401\n"
-            "\n"
-            "# pythonfmu 0.7 releases one reference to this module's namespace when it\n"
-            "# instantiates the FMU; this one keeps the namespace alive for the first instance,\n"
-            "# BlockAdapter.__init__ adds one for each next instance (fmus/base.py).\n"
-            "_NAMESPACE = globals()\n"
         )
-        built = FmuBuilder.build_FMU(script, dest=tmp_path, project_files=[pkg], **BUILD_OPTIONS)
-        for hook in POSTPROCESSORS:
-            hook(Path(built), cls)
-        shutil.move(str(built), fmu_path)
+        build_python_fmu(
+            name,
+            cls,
+            module,
+            source.encode(),
+            fmu_path,
+            cache_dir=build_dir / ".loader",
+            fmi_version=fmi_version,
+            options=build_options(cls),
+        )
     stamp.write_text(wanted)
     return fmu_path
 
 
 def build_all(
-    names: Iterable[str] | None = None, build_dir: Path | None = None, force: bool = False
+    names: Iterable[str] | None = None,
+    build_dir: Path | None = None,
+    force: bool = False,
+    fmi_version: str = "2.0",
 ) -> list[Path]:
     """Build several FMUs. Without a C compiler the native ones are skipped (with a warning)
-    when others are built too; asked for alone, a native FMU fails with the reason."""
+    when others are built too; asked for alone, a native FMU fails with the reason. FMI 3.0
+    builds every Python block (the native KneeJointC is FMI 2.0 only)."""
     names = list(names or sorted(ADAPTERS))
+    if str(fmi_version).startswith("3"):
+        names = [n for n in names if n not in NATIVE_SOURCES] if len(names) > 1 else names
     if len(names) > 1 and any(n in NATIVE_SOURCES for n in names):
         from kneecosim.fmus.native_fmu import find_compiler
 
@@ -168,4 +173,35 @@ def build_all(
                 f"kneecosim: warning: no C compiler, not building {', '.join(skipped)}",
                 file=sys.stderr,
             )
-    return [build_fmu(n, build_dir, force) for n in names]
+    return [build_fmu(n, build_dir, force, fmi_version) for n in names]
+
+
+def build_script_fmu(
+    script: Path,
+    class_name: str,
+    fmu_path: Path,
+    fmi_version: str = "2.0",
+    options: dict[str, bool] | None = None,
+) -> Path:
+    """Build an FMU from a Python file defining a slave class (a BlockAdapter or any pythonfmu
+    ``Fmi2Slave``), with kneecosim's loader; the FMU imports the file under its own stem."""
+    import importlib.util
+
+    from kneecosim.fmus.python_fmu import build_python_fmu
+
+    script = Path(script)
+    spec = importlib.util.spec_from_file_location(f"{script.stem}__build", script)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    cls = getattr(module, class_name)
+    return build_python_fmu(
+        class_name,
+        cls,
+        script.stem,
+        script.read_bytes(),
+        Path(fmu_path),
+        cache_dir=default_build_dir() / ".loader",
+        fmi_version=fmi_version,
+        options=options if options is not None else build_options(cls),
+    )

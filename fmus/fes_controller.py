@@ -40,6 +40,7 @@ class FesController(BlockAdapter):
         "MODEL of the subject (may differ from the plant)."
     )
     STATE_OWNER = "_law"
+    VARIABLE_STEP = False  # sampled at Ts: advance() refuses any other step
     VARIABLES = (
         Var("mode", "parameter", "mpc", description="Outer loop: 'mpc' or 'pole_placement'"),
         Var(

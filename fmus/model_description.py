@@ -4,8 +4,9 @@ pythonfmu writes a bare description. After each build this adds, from the same :
 the adapter registers: ``UnitDefinitions`` (SI base-unit exponents), each variable's unit and
 min/max, exact Real start values (``repr``; pythonfmu writes 16 significant digits, which does not
 always round-trip), the output dependencies and ``InitialUnknowns`` in ``ModelStructure`` (a state
-output depends on no input), a ``DefaultExperiment`` step, ``needsExecutionTool="false"`` and the
-model description. One source of truth: the XML cannot drift from the adapter.
+output depends on no input), a ``DefaultExperiment`` step and the model description. The
+capability flags are the builder's (``fmus/build.py``). One source of truth: the XML cannot
+drift from the adapter.
 """
 
 from __future__ import annotations
@@ -71,6 +72,16 @@ def default_step(adapter: type[BlockAdapter]) -> float:
     return float(step)
 
 
+def xs_double(value: float) -> str:
+    """A float as xs:double spells it: exact (repr), NaN and INF/-INF for the specials."""
+    value = float(value)
+    if value != value:
+        return "NaN"
+    if value in (float("inf"), float("-inf")):
+        return "INF" if value > 0 else "-INF"
+    return repr(value)
+
+
 def _reorder_attributes(elem: ET.Element, first: tuple[str, ...]) -> None:
     """Write the attributes in a conventional order (cosmetic; XML attributes are unordered)."""
     items = dict(elem.attrib)
@@ -104,9 +115,6 @@ def complete_description(xml_text: bytes, adapter: type[BlockAdapter]) -> bytes:
     declared = {v.name: v for v in adapter.VARIABLES}
     if adapter.MODEL_DESCRIPTION:
         root.set("description", adapter.MODEL_DESCRIPTION)
-    cs = root.find("CoSimulation")
-    if cs is not None:
-        cs.set("needsExecutionTool", "false")
     used_units: list[str] = []
     for v in adapter.VARIABLES:
         if v.kind == "real" and v.unit not in used_units:
@@ -140,11 +148,11 @@ def complete_description(xml_text: bytes, adapter: type[BlockAdapter]) -> bytes:
         if var.kind == "real":
             typed.set("unit", var.unit)
             if typed.get("start") is not None:  # pythonfmu writes 16 digits: not always exact
-                typed.set("start", repr(float(var.start)))
+                typed.set("start", xs_double(var.start))
             if var.min is not None:
-                typed.set("min", repr(float(var.min)))
+                typed.set("min", xs_double(var.min))
             if var.max is not None:
-                typed.set("max", repr(float(var.max)))
+                typed.set("max", xs_double(var.max))
         elif var.kind == "integer":  # FMI 2.0 Integer has no unit: a count, dimensionless
             if var.min is not None:
                 typed.set("min", str(int(var.min)))

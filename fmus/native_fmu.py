@@ -21,7 +21,6 @@ import shutil
 import subprocess
 import tempfile
 import uuid
-import zipfile
 from collections.abc import Iterable
 from pathlib import Path
 from xml.etree import ElementTree as ET
@@ -102,16 +101,14 @@ def package_fmu(
     sources: Iterable[Path] = (),
 ) -> Path:
     """Zip modelDescription.xml, binaries/<platform>/<id><ext> and sources/ into an FMU."""
-    fmu_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = fmu_path.with_suffix(".fmu.tmp")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-        zf.writestr("modelDescription.xml", model_description)
-        binary = f"binaries/{platform_folder(fmi_version)}/{model_identifier}"
-        zf.write(library, binary + shared_library_suffix())
-        for src in sources:
-            zf.write(src, f"sources/{Path(src).name}")
-    os.replace(tmp, fmu_path)
-    return fmu_path
+    from kneecosim.fmus.python_fmu import write_fmu  # deterministic archive
+
+    binary = f"binaries/{platform_folder(fmi_version)}/{model_identifier}"
+    binary += shared_library_suffix()
+    entries = {"modelDescription.xml": model_description, binary: Path(library).read_bytes()}
+    for src in sources:
+        entries[f"sources/{Path(src).name}"] = Path(src).read_bytes()
+    return write_fmu(Path(fmu_path), entries, executables=[binary])
 
 
 # -- the native plant: interface generated from the Python adapter ----------------------------
@@ -158,7 +155,8 @@ def native_model_description(adapter: type, model_identifier: str, guid: str) ->
     from kneecosim.fmus.model_description import complete_description
 
     instance = adapter(instance_name="native_description")
-    root = instance.to_xml({k: v for k, v in BUILD_OPTIONS.items()})
+    root = instance.to_xml({**BUILD_OPTIONS, "needsExecutionTool": False})  # plain C
+    root.attrib.pop("generationDateAndTime", None)  # the archive must not depend on the clock
     root.set("modelName", model_identifier)
     root.set("guid", guid)
     root.set("generationTool", "kneecosim native C build (fmus/native_fmu.py)")
@@ -207,7 +205,9 @@ def stub_source(function_names: Iterable[str], status: int = 3) -> str:
     """
     lines = ["/* Unsupported FMI functions: each returns an error status. */"]
     for name in sorted(set(function_names)):
-        lines.append(f"int {name}(void) {{ return {int(status)}; }}")
+        lines.append(
+            f'__attribute__((visibility("default"))) int {name}(void) {{ return {int(status)}; }}'
+        )
     return "\n".join(lines) + "\n"
 
 

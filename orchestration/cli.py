@@ -73,7 +73,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         raise UsageError(
             f"unknown FMU(s) {', '.join(unknown)} (known: {', '.join(sorted(ADAPTERS))})"
         )
-    for path in build_all(names, args.build_dir, args.force):
+    for path in build_all(names, args.build_dir, args.force, args.fmi):
         print(path)
     return 0
 
@@ -234,6 +234,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("names", nargs="*", help="FMU names (default: all)")
     p.add_argument("--build-dir", type=Path, default=None, help="where to put the .fmu files")
     p.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    p.add_argument(
+        "--fmi",
+        choices=("2", "3"),
+        default="2",
+        help="FMI version: 2 (default) or 3 (FMI 3.0 co-simulation, into <build-dir>/fmi3/)",
+    )
     p.set_defaults(func=_cmd_build)
 
     p = sub.add_parser("run", help="run a co-simulation scenario")

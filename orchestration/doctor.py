@@ -1,18 +1,16 @@
-"""``kneecosim doctor``: the exact run-time settings a non-Python host needs on this machine.
+"""``kneecosim doctor [FMU]``: check that an FMU runs in a host that is not Python.
 
-A pythonfmu FMU is a small C++ library that embeds Python: it calls ``Py_Initialize`` in the host
-process, imports its entry module from ``resources/`` and from there numpy, scipy, daqp and
-control. On Linux the library is *not* linked against libpython (pythonfmu >= 0.6.3 leaves the
-``Py*`` symbols undefined, to be resolved from the process), so a host that is not itself Python
-(OpenModelica, Simulink, a C program, FMUChecker) must preload libpython, and the embedded
-interpreter must find its standard library and the site-packages holding the dependencies:
+A kneecosim Python FMU carries its own loader (``fmus/native/pyfmu_*.c``): it records which
+Python built it (``resources/kneecosim_loader.txt``: libpython, prefix, site directories) and
+loads that Python itself, so on the building machine a C host needs no setting at all. On
+another machine, or to use another Python, the host's environment can say:
 
-    LD_PRELOAD=<libpython>  PYTHONHOME=<prefix>  PYTHONPATH=<site-packages...>
+    KNEECOSIM_LIBPYTHON=<libpython>  KNEECOSIM_PYTHONHOME=<prefix>  KNEECOSIM_PYTHONPATH=<dirs>
 
-This command prints those values for the Python running it, checks that a fresh interpreter with
-exactly these settings imports the dependencies, and (with a C compiler) runs a built FMU in a
-minimal C host (``fmus/native/fmi2_host.c``), with the settings for the pythonfmu KneeJoint and
-with no Python at all for the native KneeJointC.
+This command prints what the FMU recorded (or, without an FMU, what this Python would record),
+checks the library, imports the run-time packages in a fresh interpreter with exactly those
+settings and (with a C compiler) runs the FMU in a minimal C host
+(``fmus/native/fmi2_host.c`` / ``fmi3_host.c``) started with an EMPTY environment.
 """
 
 from __future__ import annotations
@@ -20,93 +18,94 @@ from __future__ import annotations
 import argparse
 import ctypes
 import hashlib
-import importlib.util
 import os
-import platform
 import shlex
+import shutil
 import subprocess
 import sys
-import sysconfig
-from dataclasses import dataclass, field
+import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-#: What the kneecosim FMUs import at run time (kneecosim itself is bundled in each FMU).
-RUNTIME_PACKAGES = ("numpy", "scipy", "daqp", "control")
-HOST_SOURCE = Path(__file__).resolve().parent.parent / "fmus" / "native" / "fmi2_host.c"
+from kneecosim.fmus.python_fmu import CONFIG_NAME, RUNTIME_PACKAGES, python_settings
+
+HOSTS = {"2.0": "fmi2_host.c", "3.0": "fmi3_host.c"}
 
 
 @dataclass
 class RuntimeSettings:
-    executable: str
-    version: str
-    libpython: str | None  # None: this Python has no shared libpython
+    """The Python an FMU loads: what ``resources/kneecosim_loader.txt`` records."""
+
+    libpython: str | None
     pythonhome: str
     pythonpath: list[str]
-    missing: list[str] = field(default_factory=list)  # runtime packages not installed
+    version: str = ""
 
     def environment(self) -> dict[str, str]:
-        """The variables to set in the host's environment."""
-        env = {"PYTHONHOME": self.pythonhome, "PYTHONPATH": os.pathsep.join(self.pythonpath)}
-        if self.libpython and platform.system() == "Linux":
-            env["LD_PRELOAD"] = self.libpython
-        return env
+        """The variables that make an FMU load this Python instead of the recorded one."""
+        return {
+            "KNEECOSIM_LIBPYTHON": self.libpython or "",
+            "KNEECOSIM_PYTHONHOME": self.pythonhome,
+            "KNEECOSIM_PYTHONPATH": os.pathsep.join(self.pythonpath),
+        }
 
     def shell_lines(self) -> list[str]:
         return [f"export {k}={shlex.quote(v)}" for k, v in self.environment().items()]
 
 
-def find_libpython() -> str | None:
-    """The shared libpython of the running interpreter (the file a host must preload)."""
-    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
-        return None
-    libdir = Path(sysconfig.get_config_var("LIBDIR") or "")
-    for name in (sysconfig.get_config_var("INSTSONAME"), sysconfig.get_config_var("LDLIBRARY")):
-        if name and (libdir / name).is_file():
-            return str((libdir / name).resolve())
-    return None
-
-
-def _package_root(name: str) -> str | None:
-    spec = importlib.util.find_spec(name)
-    if spec is None or not spec.origin:
-        return None
-    origin = Path(spec.origin)
-    top = origin.parent.parent if origin.name == "__init__.py" else origin.parent
-    return str(top.resolve())
-
-
 def runtime_settings() -> RuntimeSettings:
-    roots: list[str] = []
-    missing: list[str] = []
-    for name in RUNTIME_PACKAGES:
-        root = _package_root(name)
-        if root is None:
-            missing.append(name)
-        elif root not in roots:
-            roots.append(root)
+    """What this Python records in the FMUs it builds."""
+    s = python_settings()
+    return RuntimeSettings(s["library"] or None, s["home"], list(s["paths"]), s["version"])
+
+
+def recorded_settings(fmu: Path) -> RuntimeSettings:
+    """What a built FMU recorded (KeyError if it is not a kneecosim Python FMU)."""
+    with zipfile.ZipFile(fmu) as zf:
+        try:
+            text = zf.read(f"resources/{CONFIG_NAME}").decode("utf-8")
+        except KeyError:
+            raise KeyError(
+                f"{fmu}: not a kneecosim Python FMU (no resources/{CONFIG_NAME})"
+            ) from None
+    values: dict[str, list[str]] = {}
+    for line in text.splitlines():
+        if "=" in line and not line.startswith("#"):
+            key, value = line.split("=", 1)
+            values.setdefault(key, []).append(value)
     return RuntimeSettings(
-        executable=sys.executable,
-        version=platform.python_version(),
-        libpython=find_libpython(),
-        pythonhome=sys.base_prefix,
-        pythonpath=roots,
-        missing=missing,
+        values.get("library", [""])[0] or None,
+        values.get("home", [""])[0],
+        values.get("path", []),
+        values.get("version", [""])[0],
     )
 
 
+def python_of(settings: RuntimeSettings) -> str | None:
+    """The python executable of a prefix (for the import check)."""
+    for name in (f"python{settings.version}", "python3"):
+        exe = Path(settings.pythonhome, "bin", name)
+        if settings.version and exe.is_file():
+            return str(exe)
+    return sys.executable if Path(sys.base_prefix) == Path(settings.pythonhome) else None
+
+
 def check_imports(settings: RuntimeSettings) -> tuple[bool, str]:
-    """Import the runtime packages in a fresh interpreter that sees only the printed settings."""
-    env = {"PATH": os.defpath, **settings.environment()}
-    env.pop("LD_PRELOAD", None)  # the interpreter is linked to libpython already
+    """Import the run-time packages in a fresh interpreter that sees only these settings."""
+    exe = python_of(settings)
+    if exe is None:
+        return False, f"no python{settings.version} executable under {settings.pythonhome}"
     code = (
-        "import importlib, sys\n"
+        "import importlib, site, sys\n"
+        f"for p in {settings.pythonpath!r}: site.addsitedir(p)\n"
         f"names = {list(RUNTIME_PACKAGES)!r}\n"
         "mods = [importlib.import_module(n) for n in names]\n"
         "print(' '.join(f'{n} {getattr(m, \"__version__\", \"?\")}' for n, m in zip(names, mods)))"
     )
+    env = {"PATH": os.defpath}
     result = subprocess.run(
-        [settings.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120
+        [exe, "-I", "-c", code], env=env, capture_output=True, text=True, timeout=120
     )
     if result.returncode != 0:
         lines = (result.stderr or result.stdout).strip().splitlines()
@@ -118,32 +117,40 @@ def check_libpython(settings: RuntimeSettings) -> tuple[bool, str]:
     if settings.libpython is None:
         return False, (
             "this Python has no shared libpython (built without --enable-shared): a non-Python "
-            "host cannot load pythonfmu FMUs with it; use a Python that ships libpython"
+            "host cannot load it; build the FMUs with a Python that ships libpython"
         )
     try:
         lib = ctypes.CDLL(settings.libpython)
-        lib.Py_Initialize  # noqa: B018 - the symbol lookup is the check
+        lib.Py_InitializeEx  # noqa: B018 - the symbol lookup is the check
     except (OSError, AttributeError) as exc:
         return False, f"{settings.libpython}: {exc}"
-    return True, f"{settings.libpython} exports Py_Initialize"
+    return True, f"{settings.libpython} exports Py_InitializeEx"
 
 
-# -- a minimal C host ----------------------------------------------------------------------------
-def host_executable(build_dir: Path | None = None) -> Path:
-    """Compile fmus/native/fmi2_host.c (once per source version) and return the executable."""
+# -- minimal C hosts -----------------------------------------------------------------------------
+def host_executable(build_dir: Path | None = None, fmi_version: str = "2.0") -> Path:
+    """Compile fmus/native/fmi2_host.c or fmi3_host.c (once per source version)."""
+    import importlib.resources
+
     from kneecosim.fmus.build import default_build_dir
     from kneecosim.fmus.native_fmu import NativeBuildError, find_compiler, fmi_headers_dir
 
     cc = find_compiler()
     if cc is None:
         raise NativeBuildError("no C compiler found (set $CC, or install cc/gcc/clang)")
-    digest = hashlib.sha256(HOST_SOURCE.read_bytes()).hexdigest()[:12]
-    exe = Path(build_dir or default_build_dir()) / f"fmi2_host-{digest}"
+    version = "3.0" if str(fmi_version).startswith("3") else "2.0"
+    source = importlib.resources.files("kneecosim.fmus.native").joinpath(HOSTS[version])
+    text = source.read_bytes()
+    digest = hashlib.sha256(text).hexdigest()[:12]
+    exe = Path(build_dir or default_build_dir()) / f"fmi{version[0]}_host-{digest}"
     if not exe.exists():
         exe.parent.mkdir(parents=True, exist_ok=True)
         tmp = exe.with_name(exe.name + f".{os.getpid()}.tmp")
-        cmd = [cc, "-std=c99", "-O1", f"-I{fmi_headers_dir()}", "-o", str(tmp), str(HOST_SOURCE)]
+        src = exe.with_name(exe.name + f".{os.getpid()}.c")
+        src.write_bytes(text)
+        cmd = [cc, "-std=c99", "-O1", f"-I{fmi_headers_dir()}", "-o", str(tmp), str(src)]
         result = subprocess.run([*cmd, "-ldl"], capture_output=True, text=True)
+        src.unlink()
         if result.returncode != 0:
             raise NativeBuildError(f"cannot compile the C host: {result.stderr.strip()}")
         tmp.replace(exe)
@@ -158,45 +165,55 @@ def run_in_c_host(
     outputs: list[str] | None = None,
     env: dict[str, str] | None = None,
     build_dir: Path | None = None,
+    unpack_to: Path | None = None,
+    instances: int = 1,
 ) -> subprocess.CompletedProcess:
-    """Run an FMI 2.0 CS FMU in the C host; ``env`` replaces the environment entirely."""
+    """Run an FMI 2.0 or 3.0 CS FMU in the C host; ``env`` replaces the environment entirely
+    (default: empty). ``unpack_to``: the folder to extract into (default: a temporary one)."""
+    import tempfile
+
     import fmpy
 
     md = fmpy.read_model_description(str(fmu))
     vrs = {v.name: v.valueReference for v in md.modelVariables}
-    unzipdir = fmpy.extract(str(fmu))
-    args = [
-        str(host_executable(build_dir)),
-        unzipdir,
-        md.coSimulation.modelIdentifier,
-        md.guid,
-        repr(float(stop)),
-        repr(float(step)),
-    ]
+    folder = Path(unpack_to) if unpack_to else Path(tempfile.mkdtemp(prefix="kneecosim_host_"))
+    fmpy.extract(str(fmu), str(folder))
+    version = "3.0" if md.fmiVersion.startswith("3") else "2.0"
+    token = md.instantiationToken if version == "3.0" else md.guid
+    args = [str(host_executable(build_dir, version)), str(folder)]
+    args += [md.coSimulation.modelIdentifier, token, repr(float(stop)), repr(float(step))]
+    if instances != 1:
+        args += ["instances", str(instances)]
     for name, value in (set_values or {}).items():
         args += ["set", str(vrs[name]), repr(float(value))]
     for name in outputs or []:
         args += ["out", str(vrs[name])]
     try:
         return subprocess.run(
-            args, env=env if env is not None else {}, capture_output=True, text=True, timeout=120
+            args, env=env if env is not None else {}, capture_output=True, text=True, timeout=300
         )
     finally:
-        import shutil
-
-        shutil.rmtree(unzipdir, ignore_errors=True)
+        shutil.rmtree(folder, ignore_errors=True)
 
 
-def check_host_run(fmu_name: str, env: dict[str, str], build_dir: Path | None) -> tuple[bool, str]:
-    from kneecosim.fmus.build import build_fmu
+def check_host_run(fmu: Path, env: dict[str, str], build_dir: Path | None) -> tuple[bool, str]:
+    """One run of 0.1 s in the C host; the first output's last value as the detail."""
+    import fmpy
 
-    fmu = build_fmu(fmu_name, build_dir)
-    result = run_in_c_host(fmu, 0.1, 0.001, {"tau_disturbance": 1.0}, ["phi"], env, build_dir)
+    md = fmpy.read_model_description(str(fmu))
+    outputs = [
+        v.name
+        for v in md.modelVariables
+        if v.causality == "output" and v.type in ("Real", "Float64")
+    ][:1]
+    step = float(md.defaultExperiment.stepSize) if md.defaultExperiment else 1e-3
+    result = run_in_c_host(fmu, max(0.1, step), step, None, outputs, env, build_dir)
     if result.returncode != 0:
         lines = (result.stderr or result.stdout).strip().splitlines()
         return False, lines[-1] if lines else f"exit status {result.returncode}"
     last = result.stdout.strip().splitlines()[-1].split(",")
-    return True, f"ran 100 steps, phi(0.1 s) = {float(last[1]):.6f} rad"
+    shown = f", {outputs[0]} = {float(last[1]):.6g}" if outputs else ""
+    return True, f"ran to t = {float(last[0]):.3g} s{shown}"
 
 
 # -- command line --------------------------------------------------------------------------------
@@ -205,41 +222,57 @@ def _report(ok: bool, label: str, detail: str) -> bool:
     return ok
 
 
+def _resolve(fmu: str | None, build_dir: Path | None) -> Path:
+    from kneecosim.fmus.build import ADAPTERS, build_fmu
+
+    if fmu is None:
+        return build_fmu("KneeJoint", build_dir)
+    if fmu in ADAPTERS:
+        return build_fmu(fmu, build_dir)
+    path = Path(fmu)
+    if not path.is_file():
+        raise FileNotFoundError(f"{fmu}: no such FMU file or kneecosim FMU name")
+    return path
+
+
 def _cmd_doctor(args: argparse.Namespace) -> int:
-    s = runtime_settings()
-    print("Run-time settings for hosts that are not Python (OpenModelica, Simulink, C programs):")
-    print(f"  Python executable : {s.executable} ({s.version})")
-    print(f"  libpython         : {s.libpython or '(none: static Python)'}")
-    print(
-        f"  sysconfig         : LDLIBRARY={sysconfig.get_config_var('LDLIBRARY')} "
-        f"LIBDIR={sysconfig.get_config_var('LIBDIR')}"
-    )
-    print(f"  PYTHONHOME        : {s.pythonhome}")
-    print(f"  PYTHONPATH        : {os.pathsep.join(s.pythonpath)}")
-    print("\nSet these in the environment the host is started from (bash):")
-    for line in s.shell_lines():
-        print(f"  {line}")
-    if platform.system() == "Linux":
-        print("  # then start the host from that shell, e.g.  OMEdit &   or   matlab &")
-    print("\nChecks:")
     ok = True
+    fmu = None if args.no_host and args.fmu is None else _resolve(args.fmu, args.build_dir)
+    try:
+        s = recorded_settings(fmu) if fmu is not None else runtime_settings()
+        source = f"recorded in {fmu}" if fmu is not None else f"this Python ({sys.executable})"
+    except KeyError as exc:  # a foreign FMU: only the host run applies
+        s, source = runtime_settings(), str(exc).strip("'")
+    print(f"The Python a kneecosim FMU loads ({source}):")
+    print(f"  libpython : {s.libpython or '(none: static Python)'}")
+    print(f"  home      : {s.pythonhome}  (Python {s.version or '?'})")
+    print(f"  site dirs : {os.pathsep.join(s.pythonpath)}")
+    print("\nOn this machine a host needs no setting. To run the FMUs with another Python, or on")
+    print("another machine, set in the host's environment (bash), e.g. for this Python:")
+    for line in runtime_settings().shell_lines():
+        print(f"  {line}")
+    print("\nChecks:")
     good, detail = check_libpython(s)
     ok &= _report(good, "libpython", detail)
-    if s.missing:
-        ok &= _report(False, "packages", f"not installed here: {', '.join(s.missing)}")
     good, detail = check_imports(s)
-    ok &= _report(good, "imports with these settings", detail)
+    ok &= _report(good, "run-time packages import with these settings", detail)
     if not args.no_host:
         from kneecosim.fmus.native_fmu import NativeBuildError, find_compiler
 
         if find_compiler() is None:
-            _report(False, "C compiler", "none found: KneeJointC cannot be built (optional)")
+            _report(False, "C compiler", "none found: the C host cannot be built (optional)")
         else:
             try:
-                good, detail = check_host_run("KneeJoint", s.environment(), args.build_dir)
-                ok &= _report(good, "KneeJoint (pythonfmu) in a C host with these settings", detail)
-                good, detail = check_host_run("KneeJointC", {}, args.build_dir)
-                ok &= _report(good, "KneeJointC (native) in a C host, empty environment", detail)
+                good, detail = check_host_run(fmu, {}, args.build_dir)
+                ok &= _report(good, f"{fmu.name} in a C host, empty environment", detail)
+                if args.fmu is None:
+                    from kneecosim.fmus.build import build_fmu
+
+                    native = build_fmu("KneeJointC", args.build_dir)
+                    good, detail = check_host_run(native, {}, args.build_dir)
+                    ok &= _report(
+                        good, "KneeJointC (native) in a C host, empty environment", detail
+                    )
             except NativeBuildError as exc:
                 ok &= _report(False, "C host", str(exc).splitlines()[0])
     print("\nkneecosim doctor: " + ("all checks passed" if ok else "some checks FAILED"))
@@ -249,7 +282,10 @@ def _cmd_doctor(args: argparse.Namespace) -> int:
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "doctor",
-        help="print the run-time settings non-Python hosts need for these FMUs, and check them",
+        help="check that an FMU runs in a host that is not Python (empty environment)",
+    )
+    p.add_argument(
+        "fmu", nargs="?", default=None, help="FMU file or kneecosim FMU name (default KneeJoint)"
     )
     p.add_argument("--no-host", action="store_true", help="skip running FMUs in the minimal C host")
     p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")

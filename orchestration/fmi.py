@@ -8,9 +8,7 @@ and value buffers), which keeps the master's overhead per call small.
 from __future__ import annotations
 
 import ctypes
-import importlib
 import shutil
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -163,26 +161,15 @@ class AssumedFeedthrough(list):
     declared = False
 
 
-_PYTHONFMU_KEEPALIVE: list[dict] = []
-
-
-def _balance_pythonfmu_refcount(unzipdir: str) -> None:
-    """Work around pythonfmu's loader, which drops one reference to its entry module's
-    ``__dict__`` per instantiation (a borrowed reference released). The second instance of the
-    same FMU in one process then crashes it. Importing the entry module here and holding one
-    extra reference to its ``__dict__`` per instance keeps the count balanced.
-    """
-    resources = Path(unzipdir, "resources")
-    marker = resources / "slavemodule.txt"
-    if not marker.exists():
-        return
-    name = marker.read_text().strip()
-    module = sys.modules.get(name)
-    if module is None:
-        if str(resources) not in sys.path:
-            sys.path.insert(0, str(resources))
-        module = importlib.import_module(name)
-    _PYTHONFMU_KEEPALIVE.append(module.__dict__)
+def _hold_gil_library(unzipdir: str, identifier: str) -> ctypes.PyDLL | None:
+    """For kneecosim's own Python FMUs (their loader holds ``resources/kneecosim_loader.txt``):
+    the FMU library through ``ctypes.PyDLL``, whose calls keep the GIL. The loader then takes
+    it back at no cost (PyGILState_Ensure in the thread that holds it) instead of the release
+    and re-acquire ctypes.CDLL makes around every call. None for any other FMU."""
+    if not Path(unzipdir, "resources", "kneecosim_loader.txt").is_file():
+        return None
+    library = Path(unzipdir, "binaries", "linux64", identifier + ".so")
+    return ctypes.PyDLL(str(library)) if library.is_file() else None
 
 
 class Slave:
@@ -194,7 +181,6 @@ class Slave:
         self.messages: list[str] = []
         self.worst_status = FMI_OK  # worst status an FMI call returned (decides how to free)
         unzipdir = fmu.unzip()
-        _balance_pythonfmu_refcount(unzipdir)
         kwargs = dict(
             guid=fmu.description.guid,
             unzipDirectory=unzipdir,
@@ -238,6 +224,14 @@ class Slave:
             self._get_real = fns["fmi2GetReal"]
             self._set_real = fns["fmi2SetReal"]
             self._do_step = fns["fmi2DoStep"]
+            fast = _hold_gil_library(unzipdir, fmu.model_identifier)
+            if fast is not None:  # the same functions of the same library, GIL kept
+                for name in ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep"):
+                    fn = getattr(fast, name)
+                    fn.argtypes, fn.restype = fns[name].argtypes, ctypes.c_int
+                self._get_real = fast.fmi2GetReal
+                self._set_real = fast.fmi2SetReal
+                self._do_step = fast.fmi2DoStep
         self._freed = False
 
     def _instantiate(self, **kwargs: Any) -> None:

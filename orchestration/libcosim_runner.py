@@ -8,9 +8,9 @@ when its own step ends). Only what SSP cannot say is taken from the kneecosim an
 which variables to record, the output interval and scheduled events (applied through libcosim's
 override manipulator before the step at their time, as the kneecosim master does).
 
-libcosim runs in this process: a pythonfmu FMU then embeds *this* interpreter (it is already
-initialised, so pythonfmu neither preloads nor finalises Python). libcosim steps components on
-worker threads; each pythonfmu call takes the GIL, which ctypes releases while libcosim runs.
+libcosim runs in this process: a kneecosim Python FMU then reuses *this* interpreter (its loader
+finds it initialised, so it neither loads nor starts Python). libcosim steps components on
+worker threads; each FMU call takes the GIL, which ctypes releases while libcosim runs.
 
 ``libcosimpy`` is optional: :func:`libcosim_available` says whether it can be imported.
 """
@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from kneecosim.orchestration.fmi import FmuFile, _balance_pythonfmu_refcount
+from kneecosim.orchestration.fmi import FmuFile
 from kneecosim.orchestration.scenario import ScenarioError
 from kneecosim.orchestration.ssp import load_ssp
 
@@ -111,8 +111,6 @@ def run_ssp_in_libcosim(
 
     files = [FmuFile(scenario.resolve_fmu(c.fmu)) for c in scenario.components.values()]
     try:
-        for fmu in files:  # pythonfmu 0.7 drops a reference per instance: see fmi.py
-            _balance_pythonfmu_refcount(fmu.unzip())
         try:
             execution = CosimExecution.from_ssp_file(str(ssp_path), step_size=_ns(scenario.step))
         except AssertionError:

@@ -12,7 +12,6 @@ C FMU for the Error/Fatal statuses pythonfmu cannot return) are built once per s
 from __future__ import annotations
 
 import contextlib
-import importlib.util
 import io
 import json
 import math
@@ -313,9 +312,7 @@ PYTHON_FMUS = {  # FMU name -> (module name, source)
 
 
 def _build_python_fmu(name: str, module: str, source: str, dest: Path) -> Path:
-    from pythonfmu.builder import FmuBuilder
-
-    from kneecosim.fmus.build import BUILD_OPTIONS, POSTPROCESSORS
+    from kneecosim.fmus.build import BUILD_OPTIONS, build_script_fmu
 
     work = dest / f"_{name}"
     work.mkdir(parents=True, exist_ok=True)
@@ -324,33 +321,7 @@ def _build_python_fmu(name: str, module: str, source: str, dest: Path) -> Path:
     options = dict(BUILD_OPTIONS)
     if "BlockAdapter" not in source:  # a bare slave has no state functions
         options.update(canGetAndSetFMUstate=False, canSerializeFMUstate=False)
-    built = Path(FmuBuilder.build_FMU(script, dest=work, **options))
-    if "BlockAdapter" in source:  # units, bounds, dependencies: as for the project's FMUs
-        spec = importlib.util.spec_from_file_location(f"{module}_builder", script)
-        assert spec is not None and spec.loader is not None
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
-        for hook in POSTPROCESSORS:
-            hook(built, getattr(mod, name))
-        _xsd_special_floats(built)
-    target = dest / f"{name}.fmu"
-    built.replace(target)
-    return target
-
-
-def _xsd_special_floats(fmu: Path) -> None:
-    """pythonfmu writes a NaN start value as start="nan", which xs:double spells "NaN"."""
-    import zipfile
-
-    with zipfile.ZipFile(fmu) as zf:
-        items = {i.filename: zf.read(i.filename) for i in zf.infolist()}
-    xml = items["modelDescription.xml"]
-    fixed = xml.replace(b'start="nan"', b'start="NaN"').replace(b'start="inf"', b'start="INF"')
-    if fixed != xml:
-        items["modelDescription.xml"] = fixed
-        with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
-            for item, data in items.items():
-                zf.writestr(item, data)
+    return build_script_fmu(script, name, dest / f"{name}.fmu", options=options)
 
 
 def _build_native_fmu(dest: Path) -> Path:
@@ -459,16 +430,19 @@ FAULTS = [
         "a kneecosim adapter's advance() raises RuntimeError at t = 0.05 s",
         "RelFault",
         {"fault": "raise", "at": 0.05},
-        "discard",
-        ("fmi2DoStep returned Discard", "RuntimeError: injected fault at t=0.05"),
+        "error",
+        ("fmi2DoStep returned Error", "RuntimeError: injected fault at t=0.05"),
     ),
     Fault(
         "adapter raises in setup",
         "setup() raises at exitInitializationMode",
         "RelFault",
         {"fault": "setup"},
-        "discard",
-        ("exitInitializationMode failed: ValueError: injected fault in setup()",),
+        "error",
+        (
+            "exitInitializationMode returned Error",
+            "exitInitializationMode failed: ValueError: injected fault in setup()",
+        ),
         failed_time=0.0,
     ),
     Fault(
@@ -476,17 +450,16 @@ FAULTS = [
         "the input's setter raises (u = -1 set by an event at t = 0.05 s)",
         "RelFault",
         {},
-        "discard",
-        ("fmi2SetReal failed: ValueError: u must not be negative",),
+        "error",
+        ("setReal returned Error", "setReal raised ValueError: u must not be negative"),
     ),
     Fault(
         "getter fails",
         "an output holds a string, so fmi2GetReal cannot convert it",
         "RelFault",
         {"fault": "getter", "at": 0.05},
-        "non-finite",
-        ("non-finite output y = nan", "fmi2GetReal failed"),
-        failed_time=0.06,
+        "error",
+        ("fmi2GetReal returned Error", "getReal raised TypeError: must be real number, not str"),
     ),
     Fault(
         "NaN output",
@@ -512,15 +485,15 @@ FAULTS = [
         "RelPlain",
         {"mode": "false", "at": 0.05},
         "discard",
-        ("fmi2DoStep returned Discard (the FMU logged no message)",),
+        ("fmi2DoStep returned Discard", "doStep at t=0.05 s (step 0.01 s) was refused"),
     ),
     Fault(
         "bare slave raises",
-        "a bare pythonfmu slave's do_step raises (pythonfmu answers fmi2Fatal)",
+        "a bare pythonfmu slave's do_step raises (the loader answers fmi2Error)",
         "RelPlain",
         {"mode": "raise", "at": 0.05},
-        "fatal",
-        ("fmi2DoStep returned Fatal", "Fatal py exception encountered: [doStep]"),
+        "error",
+        ("fmi2DoStep returned Error", "doStep raised ZeroDivisionError: injected fault"),
     ),
     Fault(
         "C FMU returns Discard",
@@ -648,8 +621,10 @@ def test_fault_stops_the_run_cleanly(
     expected = [round(0.01 * i, 9) for i in range(len(rows))]
     assert [round(t, 9) for t in times] == expected
     assert summary["rows"] == len(rows)
-    assert times[-1] <= summary["failed_time"] + 1e-9
-    assert times[-1] >= summary["failed_time"] - 0.01 - 1e-9  # ... and nothing is lost
+    assert rows or summary["failed_time"] == 0.0  # no row only when initialisation failed
+    if rows:
+        assert times[-1] <= summary["failed_time"] + 1e-9
+        assert times[-1] >= summary["failed_time"] - 0.01 - 1e-9  # ... and nothing is lost
     assert all(math.isfinite(v) for r in rows for v in r)
     if not fault.subprocess:  # the healthy instance was terminated (then freed)
         assert (tmp_path / "good.terminated").read_text() == "terminated\n"
@@ -708,23 +683,25 @@ def test_ctrl_c_stops_cleanly(fault_fmus: dict[str, Path], tmp_path: Path) -> No
     assert (tmp_path / "good.terminated").exists()  # every instance terminated and freed
 
 
-def test_adapter_turns_a_wrong_type_into_a_status_not_fatal(fault_fmus: dict[str, Path]) -> None:
-    """fmi2SetReal on a String variable: pythonfmu's setter raises TypeError. The adapter logs
-    it, the call returns OK (pythonfmu has no other status for it), and the next doStep refuses
-    with fmi2Discard and the cause; the instance can still be terminated and freed."""
-    from kneecosim.orchestration.fmi import FMI_DISCARD, FmiError, FmuFile, Slave
+def test_a_wrong_type_is_an_error_status_with_the_reason(fault_fmus: dict[str, Path]) -> None:
+    """fmi2SetReal on a String variable: the loader's value-reference table knows the type, so
+    the call itself returns fmi2Error and says why; the instance can still be freed."""
+    from kneecosim.orchestration.fmi import FMI_ERROR, FmiError, FmuFile, Slave
 
     fmu = FmuFile(fault_fmus["RelFault"])
     slave = Slave(fmu, "typed")
+    real = fmu.variables["at"]
     try:
         slave.setup(0.0, 1.0)
         slave.exit_initialization()
-        slave._slave.setReal([fmu.variables["fault"].vr], [1.0])  # fmpy raises if not OK
         with pytest.raises(FmiError) as failure:
-            slave.do_step(0.0, 0.01)
-        assert failure.value.status == FMI_DISCARD
-        assert "fmi2SetReal failed: TypeError" in failure.value.detail
-        assert "is not of type Real" in failure.value.detail
+            slave.set_value(
+                real.__class__(**{**real.__dict__, "vr": fmu.variables["fault"].vr}), 1.0
+            )
+        assert failure.value.status == FMI_ERROR
+        assert f"value reference {fmu.variables['fault'].vr} is a variable of type S" in str(
+            failure.value
+        )
     finally:
         slave.free()
         fmu.cleanup()

@@ -14,16 +14,8 @@ from pathlib import Path
 
 import fmpy
 import pytest
-from pythonfmu.builder import FmuBuilder
 
-from kneecosim.fmus.build import (
-    ADAPTERS,
-    BUILD_OPTIONS,
-    NATIVE_SOURCES,
-    _stage_package,
-    build_fmu,
-)
-from kneecosim.fmus.model_description import postprocess_fmu
+from kneecosim.fmus.build import ADAPTERS, NATIVE_SOURCES, build_fmu, build_script_fmu
 from kneecosim.fmus.native_fmu import find_compiler
 from kneecosim.orchestration.fmi import FmuFile, Slave
 
@@ -187,12 +179,7 @@ def build_block(cls: str, state_expr: str, tmp: Path) -> Path:
     tmp.mkdir(parents=True, exist_ok=True)
     script = tmp / f"kneecosim_test_{cls}.py"
     script.write_text(BLOCK.format(cls=cls, state=state_expr))
-    pkg = _stage_package(tmp / "stage")
-    built = Path(FmuBuilder.build_FMU(script, dest=tmp, project_files=[pkg], **BUILD_OPTIONS))
-    namespace: dict = {}
-    exec(compile(script.read_text(), str(script), "exec"), namespace)  # the class, for the XML
-    postprocess_fmu(built, namespace[cls])
-    return built
+    return build_script_fmu(script, cls, tmp / f"{cls}.fmu")
 
 
 def test_numpy_array_and_tuple_state_survives_serialisation(tmp_path):

@@ -22,7 +22,7 @@ from kneecosim.fmus.build import ADAPTERS, NATIVE_SOURCES, build_fmu
 from kneecosim.fmus.native_fmu import build_c_fmu, find_compiler
 from kneecosim.models import knee
 from kneecosim.models.parameters import FES_HEALTHY
-from kneecosim.orchestration.fmi import FmuFile, Slave, _balance_pythonfmu_refcount
+from kneecosim.orchestration.fmi import FmuFile, Slave
 from kneecosim.orchestration.runner import run_single
 from kneecosim.orchestration.scenario import scenario_from_dict
 
@@ -40,8 +40,6 @@ def test_each_fmu_runs_alone_in_fmpy_simulate_fmu(name, build_dir):
         pytest.skip("no C compiler on this machine: the native FMU cannot be built")
     path = build_fmu(name, build_dir)
     unzipdir = fmpy.extract(str(path))
-    # pythonfmu 0.7 loses a reference to its module per instance (PythonFMU issue 228): hold one
-    _balance_pythonfmu_refcount(unzipdir)
     md = fmpy.read_model_description(str(path))
     result = fmpy.simulate_fmu(unzipdir, model_description=md)  # defaults: 0..1 s, its step
     assert len(result) >= 2 and result["time"][-1] == pytest.approx(1.0)
@@ -265,6 +263,8 @@ def test_doctor_prints_settings_that_work(capsys):
     out = capsys.readouterr().out
     settings = runtime_settings()
     assert settings.libpython and Path(settings.libpython).is_file()
-    assert f"export LD_PRELOAD={settings.libpython}" in out
-    assert "export PYTHONHOME=" in out and "export PYTHONPATH=" in out
-    assert "[ok] imports with these settings: numpy" in out and "FAIL" not in out
+    assert f"export KNEECOSIM_LIBPYTHON={settings.libpython}" in out
+    assert "export KNEECOSIM_PYTHONHOME=" in out and "export KNEECOSIM_PYTHONPATH=" in out
+    assert "a host needs no setting" in out
+    assert "[ok] run-time packages import with these settings: numpy" in out
+    assert "FAIL" not in out

@@ -97,7 +97,8 @@ def test_fmpy_validate_reports_no_problem(name, build_dir):
 def test_every_variable_has_a_unit_and_a_description(name, build_dir):
     md = fmpy.read_model_description(str(built(name, build_dir)))
     assert md.description and len(md.description) > 20
-    assert md.coSimulation.needsExecutionTool is False
+    # a Python FMU needs an installed Python (an execution environment outside the FMU)
+    assert md.coSimulation.needsExecutionTool is (name not in NATIVE_SOURCES)
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
     units = {u.name: u for u in md.unitDefinitions}
     for v in md.modelVariables:

@@ -3,8 +3,8 @@
 Built by the real build (system C compiler, fmpy's FMI headers), its interface generated from the
 Python adapter's Var declarations. Checked: the same modelDescription interface as KneeJoint, the
 same bits as the Python plant (stops and substeps included), a run in a C host with an empty
-environment (no Python anywhere), the pythonfmu KneeJoint in the same C host needing exactly the
-settings `kneecosim doctor` prints, and fes_step with the one-line swap KneeJoint -> KneeJointC.
+environment (no Python anywhere), the Python KneeJoint in the same C host with nothing set, and
+fes_step with the one-line swap KneeJoint -> KneeJointC.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import pytest
 
 from kneecosim.fmus.build import PACKAGE_ROOT, build_fmu
 from kneecosim.fmus.native_fmu import find_compiler
-from kneecosim.orchestration.doctor import run_in_c_host, runtime_settings
+from kneecosim.orchestration.doctor import run_in_c_host
 from kneecosim.orchestration.fmi import FmiError, FmuFile, Slave
 from kneecosim.orchestration.runner import run_single
 from kneecosim.orchestration.scenario import load_scenario
@@ -125,13 +125,12 @@ def test_native_plant_runs_in_a_c_host_without_python(plants, build_dir):
     assert rows[-1, 1] > math.radians(110.0)  # a flexion torque of 12 N m lifts the shank
 
 
-def test_pythonfmu_plant_in_a_c_host_needs_the_doctor_settings(plants, build_dir):
-    env = runtime_settings().environment()
+def test_python_plant_in_a_c_host_needs_no_settings(plants, build_dir):
+    """The Python KneeJoint in the same C host, empty environment: its loader finds the Python
+    that built it and computes the same bits as the C plant."""
     sets = {"phi0": 0.4, "tau_disturbance": -12.0}
-    without = {k: v for k, v in env.items() if k != "LD_PRELOAD"}
-    failed = run_in_c_host(plants["KneeJoint"], 0.01, 1e-3, sets, ["phi"], without, build_dir)
-    assert failed.returncode != 0 and "undefined symbol" in failed.stderr
-    result = run_in_c_host(plants["KneeJoint"], 0.2, 1e-3, sets, ["phi"], env, build_dir)
+    result = run_in_c_host(plants["KneeJoint"], 0.2, 1e-3, sets, ["phi"], {}, build_dir)
+    assert result.returncode == 0, result.stderr
     expected = slave_rows(plants["KneeJointC"], sets, 0.2, 1e-3)
     assert np.array_equal(host_rows(result)[:, 1], expected[:, 1])
 

@@ -1,0 +1,110 @@
+"""Run FMUs through other hosts, one new process per cycle (issue 17's acceptance counts).
+
+A cycle: load, instantiate, initialise, step 1 s at the FMU's DefaultExperiment step (Ts for a
+sampled controller), terminate, free, exit. Hosts:
+
+- ``c``: the minimal C host (``fmus/native/fmi2_host.c`` / ``fmi3_host.c``) started with an
+  empty environment (``env -i``);
+- ``fmpy``: ``fmpy.simulate_fmu`` in a fresh Python process;
+- ``libcosim``: libcosimpy (the OSP C++ master) in a fresh Python process.
+
+Every second cycle unpacks into (or copies the FMU into) a folder whose name has spaces and
+non-ASCII letters. ``tests/test_any_host.py`` runs a few cycles, ``bench/bench_hosts.py`` the
+full counts.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import tempfile
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import fmpy
+
+#: Folder name with spaces and non-ASCII letters (every second cycle).
+AWKWARD = "dïr ñ Ünïcode"
+HOSTS = ("c", "fmpy", "libcosim")
+
+_FMPY = """
+import sys, fmpy
+fmu, unpack = sys.argv[1], sys.argv[2]
+md = fmpy.read_model_description(fmu)
+fmpy.extract(fmu, unpack)
+step = float(md.defaultExperiment.stepSize)
+result = fmpy.simulate_fmu(unpack, model_description=md, stop_time=1.0, output_interval=step)
+assert abs(result["time"][-1] - 1.0) < 1e-9, result["time"][-1]
+"""
+
+_LIBCOSIM = """
+import sys, fmpy
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimSlave import CosimLocalSlave
+fmu = sys.argv[1]
+step = float(fmpy.read_model_description(fmu).defaultExperiment.stepSize)
+execution = CosimExecution.from_step_size(step_size=round(step * 1e9))
+assert execution.add_local_slave(CosimLocalSlave(fmu_path=fmu, instance_name="one")) == 0
+assert execution.simulate_until(target_time=round(1e9)), "libcosim failed"
+assert abs(execution.status().current_time * 1e-9 - 1.0) < 1e-6, execution.status().current_time
+"""
+
+
+@dataclass
+class Tally:
+    """Outcome of the cycles of one FMU in one host."""
+
+    runs: int = 0
+    ok: int = 0
+    failures: list[str] = field(default_factory=list)
+
+    def add(self, result: subprocess.CompletedProcess) -> None:
+        self.runs += 1
+        if result.returncode == 0:
+            self.ok += 1
+        else:
+            lines = (result.stderr or result.stdout).strip().splitlines()
+            self.failures.append(f"exit {result.returncode}: {lines[-1] if lines else ''}")
+
+
+def default_step(fmu: Path) -> float:
+    md = fmpy.read_model_description(str(fmu))
+    return float(md.defaultExperiment.stepSize) if md.defaultExperiment else 1e-3
+
+
+def cycle(host: str, fmu: Path, folder: Path, build_dir: Path | None) -> subprocess.CompletedProcess:
+    """One cycle of ``fmu`` in ``host`` (a new process), using ``folder`` for its files."""
+    folder.mkdir(parents=True, exist_ok=True)
+    if host == "c":
+        from kneecosim.orchestration.doctor import run_in_c_host
+
+        unpack = folder / "unpacked"
+        return run_in_c_host(fmu, 1.0, default_step(fmu), None, None, {}, build_dir, unpack)
+    if host == "fmpy":
+        args = [sys.executable, "-c", _FMPY, str(fmu), str(folder / "unpacked")]
+    elif host == "libcosim":
+        copy = folder / fmu.name
+        shutil.copyfile(fmu, copy)
+        args = [sys.executable, "-c", _LIBCOSIM, str(copy)]
+    else:
+        raise ValueError(f"unknown host '{host}' (known: {', '.join(HOSTS)})")
+    return subprocess.run(args, capture_output=True, text=True, timeout=300)
+
+
+def run_cycles(
+    host: str, fmus: Iterable[Path], n: int, build_dir: Path | None = None
+) -> dict[str, Tally]:
+    """``n`` cycles of each FMU in ``host``; half of them in the awkward folder."""
+    tallies: dict[str, Tally] = {}
+    with tempfile.TemporaryDirectory(prefix="kneecosim_cycles_") as tmp:
+        for fmu in fmus:
+            key = f"{fmu.parent.name}/{fmu.name}"
+            tally = tallies.setdefault(key, Tally())
+            for k in range(n):
+                name = f"{AWKWARD} {k}" if k % 2 else f"plain{k}"
+                folder = Path(tmp, name)
+                tally.add(cycle(host, fmu, folder, build_dir))
+                shutil.rmtree(folder, ignore_errors=True)
+    return tallies
