@@ -37,7 +37,10 @@ class Var:
     min: float | None = None
     max: float | None = None
     tunable: bool = False  # parameters only: may change between steps
-    depends_on: tuple[str, ...] = ()  # outputs only: inputs it depends on directly
+    #: Outputs only: the inputs it depends on directly, i.e. that fmi2GetReal recomputes it from.
+    #: BlockAdapter's getters return the values of the last step (sample-and-hold), so an
+    #: adapter declares none unless it overrides the getter; tests/test_dependencies.py checks.
+    depends_on: tuple[str, ...] = ()
 
     @property
     def kind(self) -> str:
@@ -280,7 +283,7 @@ def finite(*values: float) -> bool:
 
 
 def knee_parameter_vars(knee: Any, role: str = "") -> tuple[Var, ...]:
-    """J, tau_g, B, K, phi_r of MODELS.md 1 as parameters with ``knee``'s values; ``role`` starts
+    """J, tau_g, B, K, phi_r (docs/physics.md §1), with ``knee``'s values; ``role`` starts
     each description (e.g. "Model: " for a controller's model of the subject)."""
 
     def text(what: str) -> str:

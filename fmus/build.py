@@ -20,6 +20,8 @@ from pathlib import Path
 
 import pythonfmu
 
+from kneecosim.fmus.native_twins import TWINS, build_twin_fmu
+
 #: The repository root in a source checkout (scenarios/ live there); FMU sources are read
 #: through importlib.resources, never from here.
 PACKAGE_ROOT = Path(__file__).resolve().parent.parent
@@ -40,9 +42,13 @@ ADAPTERS: dict[str, str] = {
 #: Native C FMUs: name -> C source in fmus/native/; its interface is its ADAPTERS entry's Vars.
 NATIVE_SOURCES: dict[str, str] = {"KneeJointC": "knee_joint.c"}
 
+# The native twins of the other blocks (kneecosim.fmus.native_twins, issue 16).
+ADAPTERS.update({n: ADAPTERS[t.python_fmu] for n, t in TWINS.items()})
+NATIVE_SOURCES.update({n: t.source for n, t in TWINS.items()})
+
 #: Capability flags every FMU declares. needsExecutionTool: a Python FMU runs only where a
 #: Python with the run-time packages is installed (an execution environment outside the FMU);
-#: the native KneeJointC needs nothing (native_fmu sets false).
+#: the native C FMUs need nothing (native_fmu sets false).
 BUILD_OPTIONS = dict(
     needsExecutionTool=True,
     canGetAndSetFMUstate=True,
@@ -98,7 +104,9 @@ def source_hash(fmi_version: str = "2.0") -> str:
         digest.update(path.encode() + b"\0" + data)
     for name, data in loader_sources(fmi_version).items():
         digest.update(name.encode() + b"\0" + data)
-    for source in NATIVE_SOURCES.values():
+    from kneecosim.fmus.native_twins import RUNTIME_FILES
+
+    for source in [*NATIVE_SOURCES.values(), *RUNTIME_FILES]:
         digest.update(_native_bytes(source))
     return digest.hexdigest()
 
@@ -123,6 +131,12 @@ def build_fmu(
     stamp = fmu_path.with_name(fmu_path.name + ".sha256")
     wanted = source_hash(fmi_version)
     if not force and fmu_path.exists() and stamp.exists() and stamp.read_text() == wanted:
+        return fmu_path
+    if name in NATIVE_SOURCES and fmi_version != "2.0":
+        raise ValueError(f"{name} is a native FMI 2.0 FMU; it has no FMI 3.0 build")
+    if name in TWINS:
+        build_twin_fmu(name, cls, fmu_path)
+        stamp.write_text(wanted)
         return fmu_path
     if name in NATIVE_SOURCES:
         if fmi_version != "2.0":

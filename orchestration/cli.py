@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import math
 import sys
 import traceback
 from pathlib import Path
@@ -18,9 +17,9 @@ from kneecosim import __version__
 from kneecosim.orchestration.scenario import (
     ScenarioError,
     apply_overrides,
-    check_times,
     load_scenario,
     parse_override,
+    with_stop_time,
 )
 
 #: Modules under kneecosim.orchestration that add sub-commands with ``register(subparsers)``.
@@ -31,6 +30,7 @@ COMMAND_MODULES: list[str] = [
     "kneecosim.tools.geometry",
     "kneecosim.tools.report",
     "kneecosim.tools.identify",
+    "kneecosim.tools.catalogue",
 ]
 
 
@@ -107,55 +107,17 @@ SCENARIO_LOADERS: dict[str, Any] = {".toml": load_scenario, ".ssp": _load_ssp}
 
 
 def load_params_file(path: Path, scenario) -> dict[str, Any]:
-    """``--params FILE``: TOML of ``"instance.variable" = value`` (or ``[instance]`` tables)
-    start-value overrides for components of ``scenario``; one-line UsageError otherwise."""
-    import tomllib
+    """``--params FILE``: start values for components of ``scenario`` (see params_file)."""
+    from kneecosim.orchestration.params_file import load_params_file as load
 
-    from kneecosim.orchestration.scenario import toml_error_line
-
-    if not path.is_file():
-        raise UsageError(f"--params {path}: no such file")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise UsageError(f"--params {path}: not a UTF-8 text file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UsageError(f"--params {toml_error_line(path, exc)}") from None
-    flat: dict[str, Any] = {}
-    pending = list(data.items())
-    while pending:
-        key, value = pending.pop(0)
-        if isinstance(value, dict):
-            pending.extend((f"{key}.{k}", v) for k, v in value.items())
-        elif isinstance(value, (bool, int, float, str)):
-            flat[key] = value
-        else:
-            raise UsageError(
-                f"--params {path}: {key}: a start value must be a number, boolean or string"
-            )
-    for key in flat:
-        instance = key.split(".", 1)[0]
-        if "." not in key or instance not in scenario.components:
-            raise UsageError(
-                f"--params {path}: {key}: not 'instance.variable' of a component of "
-                f"{scenario.where} (components: {', '.join(scenario.components)})"
-            )
-    return flat
+    return load(path, scenario)
 
 
-def apply_stop_time(scenario: Any, stop_time: float | None) -> None:
-    """``--stop-time``: a new, checked stop time (None: keep the scenario's)."""
+def apply_stop_time(scenario: Any, stop_time: float | None) -> Any:
+    """``--stop-time``: a new scenario with a checked stop time (None: the same scenario)."""
     if stop_time is None:
-        return
-    if not math.isfinite(stop_time) or stop_time <= scenario.start_time:
-        raise UsageError(
-            f"--stop-time {stop_time} must be after the start time {scenario.start_time}"
-        )
-    scenario.stop_time = stop_time
-    try:
-        check_times(scenario)
-    except ScenarioError as exc:
-        raise UsageError(f"--stop-time {stop_time}: {exc}") from None
+        return scenario
+    return with_stop_time(scenario, stop_time)
 
 
 def add_override_arguments(parser: argparse.ArgumentParser) -> None:
@@ -170,14 +132,38 @@ def add_override_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stop-time", type=float, default=None, help="simulated stop time, s")
 
 
+def add_output_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--format csv|mat|parquet`` and ``--figure-format svg|pdf`` (see ``output_formats``)."""
+    from kneecosim.orchestration.output_formats import FIGURE_FORMATS, FORMATS
+
+    parser.add_argument(
+        "--format",
+        choices=list(FORMATS),
+        default="csv",
+        help="results file: csv (default, streamed), mat (MATLAB, one struct per instance) or "
+        "parquet; the units of every column are in results.json beside it",
+    )
+    parser.add_argument(
+        "--figure-format",
+        action="append",
+        choices=list(FIGURE_FORMATS),
+        help="also save the figure in this format besides figure.png (repeatable)",
+    )
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
+    from kneecosim.orchestration.output_formats import OutputFormatError, check_formats
     from kneecosim.orchestration.runner import run_scenario
 
-    scenario = load_any(Path(args.scenario))
-    apply_stop_time(scenario, args.stop_time)
+    figure_formats = tuple(dict.fromkeys(args.figure_format or []))
+    try:
+        check_formats(args.format, figure_formats)
+    except OutputFormatError as exc:
+        raise UsageError(str(exc)) from None
+    scenario = apply_stop_time(load_any(Path(args.scenario)), args.stop_time)
     for params_file in args.params or []:  # like the scenario file's own values: later
         # files, then a case's set, then --set win
-        apply_overrides(
+        scenario = apply_overrides(
             scenario, load_params_file(Path(params_file), scenario), where=f"--params {params_file}"
         )
     overrides = parse_overrides(args.set or [])
@@ -190,10 +176,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
         overrides,
         progress=not args.quiet and sys.stderr.isatty(),
         abandon_hung_steps=True,
+        output_format=args.format,
+        figure_formats=figure_formats,
     )
     status = summary["status"]
     line = f"{scenario.name}: {status} ({summary.get('message', '')}); results in {out}"
-    print(line, file=sys.stdout if status == "ok" else sys.stderr, flush=True)
+    ended_normally = status in ("ok", "terminated")
+    print(line, file=sys.stdout if ended_normally else sys.stderr, flush=True)
     for case in summary.get("cases", [summary]):
         if DEBUG and case.get("traceback"):  # a bug in the master stopped the run
             print(case["traceback"], file=sys.stderr, end="")
@@ -204,7 +193,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             shown = f"{value:.4g}" if isinstance(value, float) else str(value)
             prefix = f"[{case['case']}] " if "case" in case else ""
             print(f"  {mark} {prefix}{crit['label']}: {shown}")
-    return 0 if status == "ok" else 1
+    return 0 if ended_normally else 1
 
 
 def make_output_folder(out: Path) -> None:
@@ -255,6 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_output_arguments(p)
     p.set_defaults(func=_cmd_run)
 
     for name in COMMAND_MODULES:

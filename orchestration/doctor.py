@@ -170,14 +170,16 @@ def run_in_c_host(
 ) -> subprocess.CompletedProcess:
     """Run an FMI 2.0 or 3.0 CS FMU in the C host; ``env`` replaces the environment entirely
     (default: empty). ``unpack_to``: the folder to extract into (default: a temporary one)."""
-    import tempfile
 
     import fmpy
 
     md = fmpy.read_model_description(str(fmu))
     vrs = {v.name: v.valueReference for v in md.modelVariables}
-    folder = Path(unpack_to) if unpack_to else Path(tempfile.mkdtemp(prefix="kneecosim_host_"))
-    fmpy.extract(str(fmu), str(folder))
+    from kneecosim.orchestration.safe_archive import extract_archive
+
+    if unpack_to is not None:
+        Path(unpack_to).mkdir(parents=True, exist_ok=True)
+    folder = extract_archive(fmu, unpack_to, prefix="kneecosim_doctor_")
     version = "3.0" if md.fmiVersion.startswith("3") else "2.0"
     token = md.instantiationToken if version == "3.0" else md.guid
     args = [str(host_executable(build_dir, version)), str(folder)]

@@ -451,7 +451,7 @@ FAULTS = [
         "RelFault",
         {},
         "error",
-        ("setReal returned Error", "setReal raised ValueError: u must not be negative"),
+        ("SetReal returned Error", "setReal raised ValueError: u must not be negative"),
     ),
     Fault(
         "getter fails",

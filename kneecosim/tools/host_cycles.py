@@ -74,7 +74,9 @@ def default_step(fmu: Path) -> float:
     return float(md.defaultExperiment.stepSize) if md.defaultExperiment else 1e-3
 
 
-def cycle(host: str, fmu: Path, folder: Path, build_dir: Path | None) -> subprocess.CompletedProcess:
+def cycle(
+    host: str, fmu: Path, folder: Path, build_dir: Path | None
+) -> subprocess.CompletedProcess:
     """One cycle of ``fmu`` in ``host`` (a new process), using ``folder`` for its files."""
     folder.mkdir(parents=True, exist_ok=True)
     if host == "c":
