@@ -96,7 +96,7 @@ def _guarded(call: str, fallback: Callable[..., Any] | None = None) -> Callable[
         def guarded(self: BlockAdapter, *args: Any) -> Any:
             try:
                 return fn(self, *args)
-            except BaseException as exc:  # noqa: B036 - nothing may reach the C++ wrapper
+            except BaseException as exc:  # noqa: B036 - the block reports its own failures
                 self._callback_failed(call, exc)
                 return None if fallback is None else fallback(*args)
 
@@ -152,15 +152,15 @@ class BlockAdapter(Fmi2Slave):
         if owner is not None and state:
             owner.set_state(state)
 
-    # -- pythonfmu callbacks, guarded: no exception ever reaches pythonfmu's C++ wrapper -------
-    # pythonfmu 0.7 turns an exception raised by any callback into fmi2Fatal and releases the
-    # Python object, so the instance can no longer be used or freed; if the callback had logged
-    # anything first, the exception's text is lost too ("unknown error": forwarding the log
-    # clears the pending exception). Hence every callback catches, logs the cause through the FMI
-    # logger (status error) and returns normally. A failure in doStep returns False, which
-    # pythonfmu reports as fmi2Discard. The other callbacks have no failure status (pythonfmu
-    # ignores what they return): they keep the failure in ``_fault`` and every later doStep
-    # refuses with fmi2Discard and the cause, so the master stops at the first step.
+    # -- slave callbacks, guarded: each failure is logged with the block's own words ----------
+    # The loader (fmus/native/pyfmu_core.c) turns an exception escaping a callback into an
+    # Error status with its text; the guards here say more: every callback catches, logs the
+    # cause through the FMI logger (status error) and returns normally, and the loader answers
+    # Error because an error was logged. A failure in doStep returns False (Error with the
+    # cause). A failed setupExperiment / initialisation / terminate also keeps the failure in
+    # ``_fault``: every later doStep refuses with the cause. (Values bypass get_real/set_real:
+    # the loader reads and writes the declared attributes directly; these wrappers serve
+    # pythonfmu's own to_xml.)
     _fault: str | None = None
 
     def _fail(self, where: str, exc: BaseException) -> str:
@@ -197,7 +197,7 @@ class BlockAdapter(Fmi2Slave):
             return False
         try:
             self.advance(current_time, step_size)
-        except BaseException as exc:  # noqa: B036 - nothing may reach the C++ wrapper
+        except BaseException as exc:  # noqa: B036 - the block reports its own failures
             self._fail(f"doStep at t={current_time:.6g} s", exc)
             return False
         return True

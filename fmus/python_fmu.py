@@ -3,8 +3,9 @@
 The FMU holds, besides its modelDescription.xml:
 
 - ``binaries/<platform>/<id>.so``: the loader, compiled here with the system C compiler from
-  ``native/pyfmu_core.c`` and ``native/pyfmu_fmi2.c`` (FMI 2.0) or ``native/pyfmu_fmi3.c``
-  (FMI 3.0). Not linked against libpython: it finds or starts Python itself;
+  ``native/pyfmu_core.c``, ``pyfmu_python.c``, ``pyfmu_values.c`` and ``pyfmu_fmi2.c``
+  (FMI 2.0) or ``pyfmu_fmi3.c`` (FMI 3.0). Not linked against libpython: it finds or starts
+  Python itself;
 - ``resources/kneecosim_loader.txt``: the instantiation token, the entry module and class, and
   the Python that built the FMU (libpython, prefix, site directories, version);
 - ``resources/<module>.py`` and ``resources/kneecosim/``: the entry module and the kneecosim
@@ -43,9 +44,16 @@ from kneecosim.fmus.native_fmu import (
 #: What the kneecosim FMUs import at run time (kneecosim itself is bundled in each FMU).
 RUNTIME_PACKAGES = ("numpy", "scipy", "daqp", "control", "pythonfmu")
 CONFIG_NAME = "kneecosim_loader.txt"
+_LOADER_COMMON = (
+    "pyfmu_core.h",
+    "pyfmu_python.h",
+    "pyfmu_core.c",
+    "pyfmu_python.c",
+    "pyfmu_values.c",
+)
 LOADER_FILES = {
-    "2.0": ("pyfmu_core.h", "pyfmu_core.c", "pyfmu_fmi2.c"),
-    "3.0": ("pyfmu_core.h", "pyfmu_core.c", "pyfmu_fmi3.c"),
+    "2.0": (*_LOADER_COMMON, "pyfmu_fmi2.c"),
+    "3.0": (*_LOADER_COMMON, "pyfmu_fmi3.c"),
 }
 #: FMI 3.0 functions the loader does not implement: a stub returning fmi3Error each.
 FMI3_UNSUPPORTED = (
