@@ -9,6 +9,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from kneecosim.orchestration import crash_guard
+from kneecosim.orchestration.limits import plan_recording
 from kneecosim.orchestration.master import FmuResolver, RunResult, System
 from kneecosim.orchestration.metrics import MetricError, compute_metrics, evaluate_criteria
 from kneecosim.orchestration.output_formats import describe_columns, write_outputs
@@ -94,7 +96,7 @@ def _abandon(
         try:
             result = make_result()
             recorder.close()  # whole rows: the main thread is stuck inside the FMU, not writing
-            summary = _summary(scenario, system, result, len(recorder.rows))
+            summary = _summary(scenario, system, result, recorder.count)
             if out_dir is not None:
                 _write_outputs(out_dir, recorder, system, fmt)
                 write_summary(out_dir / "summary.json", summary)
@@ -103,6 +105,7 @@ def _abandon(
             for fmu in system.files:
                 fmu.cleanup()
         finally:
+            crash_guard.report_exit(1)  # an exit on purpose, not a crash
             os._exit(1)  # the stuck step cannot be freed; the process ends with it
 
     return on_hang
@@ -146,8 +149,10 @@ def run_single(
                 f"{'have' if len(missing) > 1 else 'has'} no start value (the FMU gets NaN)"
             )
         check_recorded(scenario, system.recorded_names)
+        keep = plan_recording(scenario, len(system.recorded_names), output_format, out_dir)
         streamed = out_dir / "results.csv" if out_dir and output_format == "csv" else None
-        recorder = Recorder(streamed, system.recorded_names)
+        recorder = Recorder(streamed, system.recorded_names, keep=keep)
+        crash_guard.announce_run(scenario, out_dir, recorder.names, list(system.components))
     except BaseException:
         system.free()
         raise
@@ -164,10 +169,12 @@ def run_single(
         try:
             if out_dir is not None:  # whatever ended the run: the rows recorded and their units
                 _write_outputs(out_dir, recorder, system, output_format)
+        except OSError as exc:  # a full disk: the rows streamed so far stay; say what is missing
+            warn(f"cannot write the outputs in {out_dir}: {exc.strerror or exc}")
         finally:
             system.free()
     data = recorder.arrays()
-    summary = _summary(scenario, system, result, len(recorder.rows))
+    summary = _summary(scenario, system, result, recorder.count)
     metric_error = None
     if result.status in ENDED_NORMALLY:
         try:
@@ -180,6 +187,7 @@ def run_single(
             summary["metrics_error"] = str(metric_error)
     if out_dir is not None:
         write_summary(out_dir / "summary.json", summary)
+        crash_guard.announce_done(out_dir)
     if metric_error is not None:
         raise metric_error
     return summary, data
