@@ -185,7 +185,12 @@ def run_sweep(
             raise ScenarioError(f"{spec.path}: [sweep] {', '.join(timing)}: {exc}") from None
     out = Path(out) if out is not None else Path("runs") / spec.name
     runs_dir = out / "runs"
-    runs_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        runs_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # --out is a file, or not writable
+        raise ScenarioError(
+            f"--out {out}: cannot write the sweep's folder: {exc.strerror or exc}"
+        ) from None
     for stale in runs_dir.glob(".*.tmp-*"):  # left by an interrupted sweep
         shutil.rmtree(stale, ignore_errors=True)
 

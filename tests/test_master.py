@@ -7,12 +7,13 @@ import copy
 import tracemalloc
 
 import numpy as np
+import pytest
 
 from kneecosim.orchestration.manipulators import Overrides
 from kneecosim.orchestration.master import GaussSeidel, Jacobi, System
 from kneecosim.orchestration.recorder import Recorder
 from kneecosim.orchestration.runner import run_single
-from kneecosim.orchestration.scenario import scenario_from_dict
+from kneecosim.orchestration.scenario import ScenarioError, scenario_from_dict
 
 
 def _two_references(step_a: float, step_b: float, stop: float) -> dict:
@@ -26,22 +27,31 @@ def _two_references(step_a: float, step_b: float, stop: float) -> dict:
     }
 
 
-def test_coprime_multirate_steps_cost_no_memory(resolve):
-    """Steps of 9973 and 9967 base steps: a precomputed schedule over their least common
-    multiple (99.4 million grid points) would take gigabytes; deciding per step takes none."""
-    scenario = scenario_from_dict(_two_references(9.973, 9.967, 20.0))
+def test_coprime_multirate_steps_are_decided_per_step(resolve):
+    """Steps of 13 and 11 base steps (co-prime): each component steps when its multiple divides
+    the step index, with no schedule table. (Steps of 9973 and 9967 base steps over 20 s are
+    refused by the schema: their last steps would overshoot the stop time, issue 13.)"""
+    doc = _two_references(0.013, 0.011, 0.143)
+    for name in ("a", "b"):  # the sinusoids start at once (the default waits 2 s)
+        doc["components"][name]["parameters"].update(t_start=0.0, frequency=1.0)
+    scenario = scenario_from_dict(doc)
     tracemalloc.start()
     summary, data = run_single(scenario, None, resolve)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     assert summary["status"] == "ok", summary["message"]
     assert peak < 50e6, f"peak traced memory {peak / 1e6:.0f} MB"
-    # a steps at t = 0, 9.973, 19.946 (b at 0, 9.967, 19.934); Gauss-Seidel reads its outputs
-    # right after each of its steps, so they change in the row one base step later
+    # Gauss-Seidel reads a component's outputs right after each of its steps, so they change in
+    # the row one base step later
     changes = np.flatnonzero(np.diff(data["a.phi_ref"]) != 0) + 1
-    assert np.allclose(data["time"][changes], [0.001, 9.974, 19.947])
+    assert np.allclose(data["time"][changes], np.arange(11) * 0.013 + 0.001)
     changes = np.flatnonzero(np.diff(data["b.phi_ref"]) != 0) + 1
-    assert np.allclose(data["time"][changes], [0.001, 9.968, 19.935])
+    assert np.allclose(data["time"][changes], np.arange(13) * 0.011 + 0.001)
+
+
+def test_steps_that_overshoot_the_stop_time_are_refused():
+    with pytest.raises(ScenarioError, match="components.a.step 9.973 s does not divide the run"):
+        scenario_from_dict(_two_references(9.973, 9.967, 20.0))
 
 
 def test_algorithms_are_named_by_the_scenario(resolve):

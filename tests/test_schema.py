@@ -384,3 +384,13 @@ def test_mutated_scenario_files_never_exit_3(data, tmp_path_factory):
     path = folder / "s.toml"
     path.write_text(text, encoding="utf-8")
     assert main(["run", str(path), "--out", str(folder / "o")]) == 2
+
+
+def test_sweep_out_being_a_file_exits_2(tmp_path, capsys):
+    (tmp_path / "b.toml").write_text(KNEE, encoding="utf-8")
+    path = tmp_path / "sw.toml"
+    path.write_text('[sweep]\nbase = "b.toml"\n', encoding="utf-8")
+    taken = tmp_path / "taken"
+    taken.write_text("a file")
+    assert main(["sweep", str(path), "--out", str(taken), "--workers", "0"]) == 2
+    assert "--out" in capsys.readouterr().err and taken.read_text() == "a file"
