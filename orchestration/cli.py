@@ -14,6 +14,11 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from kneecosim import __version__
+from kneecosim.orchestration.native import (
+    add_native_argument,
+    apply_native,
+    native_build_names,
+)
 from kneecosim.orchestration.scenario import (
     ScenarioError,
     apply_overrides,
@@ -53,6 +58,8 @@ def fmu_resolver(build_dir: Path | None = None, force: bool = False):
     """Resolve a kneecosim FMU name to a built FMU, building it when missing or stale."""
     from kneecosim.fmus.build import ADAPTERS, build_fmu
 
+    check_build_dir(build_dir)
+
     def resolve(name: str) -> Path:
         if name not in ADAPTERS:
             raise ScenarioError(
@@ -64,10 +71,26 @@ def fmu_resolver(build_dir: Path | None = None, force: bool = False):
     return resolve
 
 
+def check_build_dir(build_dir: Path | None) -> None:
+    """``--build-dir`` must be a folder, or a path where one can be made (exit 2 otherwise)."""
+    if build_dir is None:
+        return
+    build_dir = Path(build_dir)
+    for folder in (build_dir, *build_dir.parents):
+        if folder.exists():
+            if not folder.is_dir():
+                raise UsageError(f"--build-dir {build_dir}: {folder} is a file, not a folder")
+            break
+
+
 def _cmd_build(args: argparse.Namespace) -> int:
     from kneecosim.fmus.build import ADAPTERS, build_all
 
+    check_build_dir(args.build_dir)
+
     names = args.names or sorted(ADAPTERS)
+    if args.native:
+        names = native_build_names(args.names)
     unknown = [n for n in names if n not in ADAPTERS]
     if unknown:
         raise UsageError(
@@ -169,6 +192,7 @@ def _run(args: argparse.Namespace) -> int:
     except OutputFormatError as exc:
         raise UsageError(str(exc)) from None
     scenario = apply_stop_time(load_any(Path(args.scenario)), args.stop_time)
+    scenario = apply_native(scenario, args.native)
     for params_file in args.params or []:  # like the scenario file's own values: later
         # files, then a case's set, then --set win
         scenario = apply_overrides(
@@ -255,6 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("names", nargs="*", help="FMU names (default: all)")
     p.add_argument("--build-dir", type=Path, default=None, help="where to put the .fmu files")
     p.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    add_native_argument(p, "build")
     p.set_defaults(func=_cmd_build)
 
     p = sub.add_parser("run", help="run a co-simulation scenario")
@@ -271,6 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_output_arguments(p)
+    add_native_argument(p, "run")
     p.set_defaults(func=_cmd_run)
 
     for name in COMMAND_MODULES:

@@ -187,9 +187,9 @@ def run_sweep(
     runs_dir = out / "runs"
     try:
         runs_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:  # --out is a file, or not writable
+    except OSError as exc:  # --out is a file, or under one, or unwritable
         raise ScenarioError(
-            f"--out {out}: cannot write the sweep's folder: {exc.strerror or exc}"
+            f"--out {out}: cannot write the output folder: {exc.strerror or exc}"
         ) from None
     for stale in runs_dir.glob(".*.tmp-*"):  # left by an interrupted sweep
         shutil.rmtree(stale, ignore_errors=True)
