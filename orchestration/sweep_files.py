@@ -7,6 +7,7 @@ import json
 import os
 import shutil
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -23,16 +24,13 @@ def _sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def prepare_fmus(base: Scenario, out: Path, build_dir: Path | None) -> dict[str, str]:
+def prepare_fmus(base: Scenario, out: Path, resolve: Callable[[str], Path]) -> dict[str, str]:
     """Build (if stale) every FMU named by the base scenario and keep a copy in ``out/fmus``.
 
     Returns component -> absolute FMU path. The runs use the copies, so a rebuild elsewhere
     during the sweep cannot mix FMU versions, and a resumed sweep keeps the copies it started
     with (with a warning if the current build differs). FMUs given as paths are used in place.
     """
-    from kneecosim.orchestration.cli import fmu_resolver
-
-    resolve = fmu_resolver(build_dir)
     snapshot = out / "fmus"
     paths: dict[str, str] = {}
     built: dict[str, Path] = {}

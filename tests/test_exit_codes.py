@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from test_faults import run_cli
 
-from kneecosim.orchestration.cli import MAX_MESSAGE
+from kneecosim.errors import MAX_MESSAGE
 
 
 @pytest.fixture()

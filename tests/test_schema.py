@@ -15,7 +15,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from kneecosim.orchestration.cli import main
+from kneecosim.cli import main
 from kneecosim.orchestration.format_doc import reference
 from kneecosim.orchestration.metric_schema import Criterion, Metric
 from kneecosim.orchestration.scenario import (
