@@ -24,9 +24,9 @@ from pathlib import Path
 import fmpy
 import numpy as np
 
+from kneecosim.app.native import native_names, native_scenario
 from kneecosim.fmus.build import PACKAGE_ROOT, build_fmu
 from kneecosim.orchestration.doctor import run_in_c_host
-from kneecosim.orchestration.native import native_names, native_scenario
 from kneecosim.orchestration.runner import run_single
 from kneecosim.orchestration.scenario import load_scenario
 

@@ -8,7 +8,6 @@ and value buffers), which keeps the master's overhead per call small.
 from __future__ import annotations
 
 import ctypes
-import itertools
 import math
 import shutil
 import weakref
@@ -225,30 +224,8 @@ def _hold_gil_library(unzipdir: str, identifier: str) -> ctypes.PyDLL | None:
     return ctypes.PyDLL(str(library)) if library.is_file() else None
 
 
-_LOG_TARGETS: dict[int, weakref.ref] = {}
-_LOG_IDS = itertools.count(1)
-_FMI2_LOGGER: list[Any] = []  # the one ctypes logger callback (kept alive here)
-
-
-def _register_log_target(slave: Slave) -> int:
-    key = next(_LOG_IDS)
-    _LOG_TARGETS[key] = weakref.ref(slave)
-    return key
-
-
-def _routing_fmi2_logger(logger_type: Any) -> Any:
-    """The FMI 2 logger callback that hands each message to the Slave named by its
-    componentEnvironment."""
-    if not _FMI2_LOGGER:
-
-        def route(env, instance, status, category, message) -> None:
-            target = _LOG_TARGETS.get(env or 0)
-            slave = target() if target is not None else None
-            if slave is not None:
-                slave._fmi2_logger(env, instance, status, category, message)
-
-        _FMI2_LOGGER.append(logger_type(route))
-    return _FMI2_LOGGER[0]
+#: Live slaves by instance name (weak), for routing messages of a shared logger.
+_SLAVES_BY_NAME: dict[str, weakref.ref] = {}
 
 
 class Slave:
@@ -258,6 +235,7 @@ class Slave:
         self.fmu = fmu
         self.name = instance_name
         self.messages: list[str] = []
+        _SLAVES_BY_NAME[instance_name] = weakref.ref(self)
         self.worst_status = FMI_OK  # worst status an FMI call returned (decides how to free)
         unzipdir = fmu.unzip()
         kwargs = dict(
@@ -284,18 +262,14 @@ class Slave:
 
             self._slave = FMU2Slave(**kwargs)
             callbacks = fmi2CallbackFunctions()
-            # One logger for every instance, routed by componentEnvironment: fmpy's logger
-            # proxy keeps only the logger registered last, so per-instance loggers would send
-            # every instance's messages to the newest one.
-            callbacks.logger = _routing_fmi2_logger(fmi2CallbackLoggerTYPE)
-            callbacks.componentEnvironment = _register_log_target(self)
+            callbacks.logger = fmi2CallbackLoggerTYPE(self._fmi2_logger)
             callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
             callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
             try:  # formats the FMU's printf-style messages; optional in fmpy
                 from fmpy.logging import addLoggerProxy
 
                 addLoggerProxy(ctypes.byref(callbacks))
-            except Exception:  # noqa: BLE001 - unformatted messages are still messages
+            except ImportError:  # deliberate: unformatted messages are still messages
                 pass
             self._callbacks = callbacks
             # loggingOn: without it pythonfmu forwards no message at all, not even the Fatal one.
@@ -333,7 +307,16 @@ class Slave:
             del self.messages[: MAX_MESSAGES // 2]
 
     def _fmi2_logger(self, component, instance, status, category, message) -> None:
-        self._log(status, message)
+        # fmpy's logger proxy keeps only the newest instance's logger: the message goes to the
+        # instance it names, so that a failure shows its own messages
+        name = instance.decode("utf-8", "replace") if isinstance(instance, bytes) else None
+        target = self
+        if name and name != self.name:
+            ref = _SLAVES_BY_NAME.get(name)
+            found = ref() if ref is not None else None
+            if found is not None:
+                target = found
+        target._log(status, message)
 
     def _fmi3_logger(self, env, status, category, message) -> None:
         self._log(status, message)
@@ -391,15 +374,14 @@ class Slave:
         self._freed = True
         if self.worst_status >= FMI_FATAL:
             return
+        from fmpy.fmi1 import FMICallException
+
         try:
             if self.worst_status < FMI_ERROR:
                 self._slave.terminate()
-        except Exception:  # noqa: BLE001 - freeing must go on whatever the FMU says
+        except FMICallException:  # deliberate: freeing goes on whatever status the FMU gives
             pass
-        try:
-            self._slave.freeInstance()
-        except Exception:  # noqa: BLE001
-            pass
+        self._slave.freeInstance()  # returns nothing: no status to check
 
     # -- values ----------------------------------------------------------------------------
     def real_buffer(self, vrs: list[int]) -> RealBuffer:

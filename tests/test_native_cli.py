@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from kneecosim.app.native import native_names
+from kneecosim.cli import main
 from kneecosim.fmus.build import PACKAGE_ROOT
 from kneecosim.fmus.native_fmu import find_compiler
-from kneecosim.orchestration.cli import main
-from kneecosim.orchestration.native import native_names
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 

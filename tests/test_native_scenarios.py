@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from kneecosim.app.native import native_scenario
 from kneecosim.fmus.build import PACKAGE_ROOT, build_fmu
 from kneecosim.fmus.native_fmu import find_compiler
-from kneecosim.orchestration.native import native_scenario
 from kneecosim.orchestration.runner import run_single
 from kneecosim.orchestration.scenario import load_scenario
 

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from kneecosim.cli import main
 from kneecosim.models.parameters import FES_HEALTHY
 from kneecosim.models.posture import POSTURES, inverse_dynamics
 from kneecosim.models.uci_emg import (
@@ -26,7 +27,6 @@ from kneecosim.models.uci_emg import (
     read_uci,
     shipped_recordings,
 )
-from kneecosim.orchestration.cli import main
 
 SHORT = ["RF", "BF", "VM", "ST", "FX"]
 LONG = ["Recto Femoral", "Biceps Femoral", "Vasto Medial", "EMG Semitendinoso", "Flexo-Extension"]

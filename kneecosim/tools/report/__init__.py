@@ -22,7 +22,8 @@ __all__ = ["register", "run_report"]
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from kneecosim.orchestration.cli import UsageError, make_output_folder
+    from kneecosim.app.options import make_output_folder
+    from kneecosim.errors import UsageError
     from kneecosim.resources import scenarios_dir
     from kneecosim.tools.report.registry import load_registry
     from kneecosim.tools.report.render import shown

@@ -230,7 +230,7 @@ def run_report(
     log: Callable[[str], None] = lambda s: None,
 ) -> dict[str, Any]:
     """Run the selected experiments (all by default), write index.html and report.json."""
-    from kneecosim.orchestration.cli import fmu_resolver
+    from kneecosim.app.resolve import fmu_resolver
     from kneecosim.resources import scenarios_dir
     from kneecosim.tools.report.analysis import analyse
     from kneecosim.tools.report.figures import experiment_figure
