@@ -102,8 +102,9 @@ def plot_sweep(
     shown = signal_label or signal
     ax.set_title(f"{shown} ({signal}): min/max (light), percentile band, median", fontsize=10)
     ax.grid(True, alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8, loc="best")
+    if ax.get_legend_handles_labels()[0]:  # beside the panel, never on the curves; it also
+        # names the histograms' colours (same order), so they need no legend of their own
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     for i, metric in enumerate(metrics):
         hax = fig.add_subplot(grid[1 + i // cols, i % cols])
         column = header.index(metric)
@@ -121,8 +122,6 @@ def plot_sweep(
                 if v.size:
                     c = colours[k % len(colours)]
                     hax.hist(v, bins=bins, color=c, alpha=0.55, label=lab or None)
-            if i == 0 and len(labels) > 1:
-                hax.legend(fontsize=7)
         else:
             hax.text(0.5, 0.5, "no finite value", ha="center", va="center", transform=hax.transAxes)
         name = (metric_labels or {}).get(metric, metric.replace("_", " "))
@@ -136,7 +135,7 @@ def plot_sweep(
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
-    fig.savefig(tmp, dpi=120)
+    fig.savefig(tmp, dpi=120, bbox_inches="tight")
     plt.close(fig)
     os.replace(tmp, path)
     return path

@@ -2,9 +2,18 @@
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
+
+
+def _legend_beside(ax) -> None:
+    """Legend to the right of the panel, never on the curves; long labels wrapped."""
+    handles, labels = ax.get_legend_handles_labels()
+    wrapped = [textwrap.fill(label, 48) for label in labels]
+    ax.legend(handles, wrapped, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
+              fontsize=8)  # fmt: skip
 
 
 def _held_out(halves, key: str) -> np.ndarray:
@@ -61,7 +70,7 @@ def plot_emg_torque(prep, halves, path: Path) -> Path:
         "each half predicted by the fit on the other half (scores: 2nd half / 1st half)",
         fontsize=9,
     )
-    ax.legend(loc="best", fontsize=8)
+    _legend_beside(ax)
     ax = axes[2]
     ax.plot(t, ref, "k", lw=1.5, label="inverse dynamics")
     for key, colour, label, delay in (
@@ -79,21 +88,21 @@ def plot_emg_torque(prep, halves, path: Path) -> Path:
             f"R² {a.r2:.2f} / {b.r2:.2f}, r {a.r:.2f} / {b.r:.2f}",
         )
     ax.set_ylabel("torque (N m)")
-    ax.legend(loc="best", fontsize=8)
+    _legend_beside(ax)
     ax = axes[3]
     for k, name in enumerate(prep.rec.channels):
         ax.plot(t, np.where(prep.first, second.c_offline[:, k], first.c_offline[:, k]), label=name)
     ax.set_ylabel("EMG / fit-half max")
     ax.set_xlabel("time (s)")
-    ax.legend(loc="upper right", fontsize=8, ncol=4)
-    fig.suptitle(
+    _legend_beside(ax)
+    title = (
         f"{prep.rec.path.name}: EMG-driven knee torque vs inverse dynamics, posture "
         f"{prep.posture.name} ({prep.posture.description}); goniometer offset "
-        f"{np.degrees(prep.angle_offset):+.1f} deg; grey: not used",
-        fontsize=9,
+        f"{np.degrees(prep.angle_offset):+.1f} deg; grey: not used"
     )
+    fig.suptitle(textwrap.fill(title, 120), fontsize=9)
     fig.text(0.01, 0.005, f"Data: {UCI_CREDIT}", fontsize=7)
     fig.tight_layout(rect=(0, 0.02, 1, 0.97))
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")  # legends beside the panels kept whole
     plt.close(fig)
     return path
