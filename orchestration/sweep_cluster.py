@@ -10,6 +10,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from kneecosim.errors import UsageError
 from kneecosim.orchestration.sweep_runs import CaseTask, _failed_row, run_case
 
 
@@ -56,8 +57,6 @@ def probe_scheduler(scheduler: str, timeout: float) -> None:
     import socket
     import struct
 
-    from kneecosim.orchestration.cli import UsageError
-
     scheme, _, rest = scheduler.rpartition("://")
     if scheme not in ("", "tcp"):
         return
@@ -95,8 +94,6 @@ def probe_scheduler(scheduler: str, timeout: float) -> None:
 
 def _connect(client_class: Any, scheduler: str, runs_dir: Path) -> Any:
     """A client of an existing cluster whose workers share the output folder's filesystem."""
-    from kneecosim.orchestration.cli import UsageError
-
     timeout = handshake_timeout()
     probe_scheduler(scheduler, timeout)
     try:

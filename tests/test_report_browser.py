@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from headless_browser import find_chromium, inspect_page
 
-from kneecosim.orchestration.cli import main
+from kneecosim.cli import main
 
 if find_chromium() is None:
     if os.environ.get("CI"):

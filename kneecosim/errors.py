@@ -1,0 +1,72 @@
+"""The one errors module: what a user did wrong, and the exit status of each outcome.
+
+A leaf (it imports nothing of kneecosim), so that every layer may raise :class:`UsageError`
+without importing the app layer above it. The command line maps:
+
+- 0 (:data:`EXIT_OK`): done (a run reached its stop time, or an FMU ended it normally);
+- 1 (:data:`EXIT_FAILED`): a run failed or was interrupted (whole rows and a summary are kept);
+- 2 (:data:`EXIT_USAGE`): bad input: :class:`UsageError` or a scenario's
+  ``ScenarioError``, one line naming file, instance, variable and what is wrong;
+- 3 (:data:`EXIT_INTERNAL`): anything else, a bug (``--debug`` shows the traceback).
+"""
+
+from __future__ import annotations
+
+import sys
+import traceback
+from collections.abc import Callable
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
+
+
+class UsageError(Exception):
+    """Bad input from the user (an option, a file, a name): one line, exit status 2."""
+
+
+#: Longest error line printed (characters): a message quoting a huge file is cut in the middle.
+MAX_MESSAGE = 2000
+
+
+def one_line(text: object) -> str:
+    """``text`` on one line, cut in the middle beyond :data:`MAX_MESSAGE` characters."""
+    line = " ".join(str(text).split())
+    if len(line) > MAX_MESSAGE:
+        cut = len(line) - MAX_MESSAGE
+        line = (
+            f"{line[: MAX_MESSAGE * 3 // 4]} [... {cut} characters cut; --debug shows all ...] "
+            f"{line[-MAX_MESSAGE // 4 :]}"
+        )
+    return line
+
+
+def reported(command: Callable[[], int], debug: bool) -> int:
+    """``command()``'s exit status; its exceptions as one-line messages and exit statuses.
+
+    Bad input (:class:`UsageError`, a scenario's ``ScenarioError``) exits 2; Ctrl-C 1; anything
+    else is a bug: exit 3 (``debug`` prints the traceback).
+    """
+    from kneecosim.orchestration.scenario import ScenarioError  # not at import: a leaf module
+
+    try:
+        return command()
+    except (ScenarioError, UsageError) as exc:
+        print(f"kneecosim: error: {one_line(exc)}", file=sys.stderr)
+        if debug:
+            traceback.print_exc()
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("kneecosim: interrupted", file=sys.stderr)
+        return EXIT_FAILED
+    except SystemExit as exc:  # argparse: --help, --version, usage errors
+        return exc.code if isinstance(exc.code, int) else int(exc.code is not None)
+    except BrokenPipeError:  # e.g. `kneecosim ... | head`
+        return EXIT_FAILED
+    except BaseException as exc:  # noqa: B036 - fault boundary: the last line against tracebacks
+        if debug:
+            traceback.print_exc()
+        print(
+            f"kneecosim: internal error: {type(exc).__name__}: {one_line(exc)} "
+            "(rerun with --debug for the traceback)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
