@@ -162,6 +162,7 @@ def run(
         A failed run is a Result too (``result.ok`` is False, ``result.summary["message"]``
         and ``["fmu_log"]`` say why); bad input raises.
     """
+    from kneecosim.orchestration.metrics import criteria_for_case
     from kneecosim.orchestration.runner import run_scenario, run_single
 
     options = RunOptions(
@@ -190,8 +191,11 @@ def run(
     for case in sc.cases:  # as run_scenario: the case's set, then ``set``
         one = apply_overrides(sc, case.set, where=f"case '{case.name}'")
         one = apply_overrides(one, overrides).renamed(f"{sc.name}/{case.name}")
+        one = one.model_copy(update={"criteria": criteria_for_case(one.criteria, case.name)})
         summary, data = run_single(one, None, resolve, progress=progress)
         summary.update(case=case.name, label=case.display)
+        if case.law is not None:
+            summary.update(law=case.law, note=case.note)
         cases[case.name] = Result(one, summary, data)
         if summary["status"] == "interrupted":
             break

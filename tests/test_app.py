@@ -71,7 +71,7 @@ def test_a_scenario_by_name_from_any_folder(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     code, out, err = run_cli("run", "fes_step", "--quiet", capsys=capsys)
     assert code == 0, err
-    assert (tmp_path / "runs" / "fes_step" / "results.csv").is_file()
+    assert (tmp_path / "runs" / "fes_step" / "mpc" / "results.csv").is_file()  # its MPC case
     code, _, err = run_cli("run", "fes_stp", capsys=capsys)
     assert code == 2 and "neither a scenario file nor a shipped scenario" in err
     assert "fes_step" in err
@@ -83,9 +83,9 @@ def test_output_interval_and_variables_give_exactly_those(tmp_path, capsys):
     args += ["--output-interval", "0.01", "--output-variables", "knee.phi"]
     code, _, err = run_cli(*args, capsys=capsys)
     assert code == 0, err
-    header = (out / "results.csv").read_text().splitlines()[0]
+    header = (out / "mpc" / "results.csv").read_text().splitlines()[0]  # fes_step's MPC case
     assert header == "time,knee.phi"
-    data = read_results(out / "results.csv")
+    data = read_results(out / "mpc" / "results.csv")
     assert np.allclose(data["time"], np.arange(51) * 0.01, rtol=0, atol=1e-12)
 
 
@@ -97,10 +97,10 @@ def test_run_options_reach_the_run(tmp_path, capsys):
     args += ["--output-interval", "0.0005"]
     code, _, err = run_cli(*args, capsys=capsys)
     assert code == 0, err
-    summary = json.loads((out / "summary.json").read_text())
+    summary = json.loads((out / "mpc" / "summary.json").read_text())  # fes_step's MPC case
     assert summary["algorithm"] == "jacobi" and summary["step"] == 0.0005
     assert summary["start_time"] == 2.0 and summary["steps"] == 200
-    data = read_results(out / "results.csv")
+    data = read_results(out / "mpc" / "results.csv")
     assert data["time"][0] == 2.0 and list(data) == ["time", "knee.phi", "controller.alpha"]
     # the controller holds its output for 10 ms = 20 base steps
     changes = np.flatnonzero(np.diff(data["controller.alpha"]) != 0)
@@ -142,7 +142,7 @@ def test_swap_a_block_for_another_fmu(tmp_path, capsys, resolve):
         args = ["run", "fes_step", "--stop-time", "3", "--out", str(out), "--quiet", *extra]
         code, _, err = run_cli(*args, capsys=capsys)
         assert code == 0, err
-        runs[name] = read_results(out / "results.csv")
+        runs[name] = read_results(out / "mpc" / "results.csv")  # fes_step's MPC case
     assert np.array_equal(runs["py"]["knee.phi"], runs["c"]["knee.phi"])
     result = kneecosim.run("fes_step", stop_time=2.05, fmus={"knee": native}, progress=False)
     assert result.ok and result.scenario.components["knee"].fmu == str(native)
@@ -157,7 +157,7 @@ def test_fmu_messages_reach_the_user(tmp_path, capsys):
     said = "unknown FES control mode 'pid'; valid: mpc, pole_placement"
     assert "logged no message" not in err
     assert "controller logged" in err and said in err
-    summary = json.loads((out / "summary.json").read_text())
+    summary = json.loads((out / "mpc" / "summary.json").read_text())  # the first case's
     assert summary["failed_instance"] == "controller"
     assert any(said in line for line in summary["fmu_log"])
 
@@ -167,18 +167,19 @@ def test_python_api(tmp_path, capsys):
     assert "fes_step" in kneecosim.scenarios()
     result = kneecosim.run("fes_step", stop_time=3, progress=False)
     assert result.ok and result.status == "ok"
-    frame = result.to_pandas()
-    assert frame.shape == (3001, len(result.data)) and "knee.phi" in frame
-    assert set(result.metrics) == {m.name for m in result.scenario.metrics}
-    assert [c["label"] for c in result.criteria] == [
-        c.get("label") for c in result.summary["criteria"]
-    ]
+    mpc = result.cases["mpc"]  # fes_step's paper-law MPC case
+    assert mpc.summary["law"] == "paper"
+    frame = mpc.to_pandas()
+    assert frame.shape == (3001, len(mpc.data)) and "knee.phi" in frame
+    assert set(mpc.metrics) == {m.name for m in mpc.scenario.metrics}
+    assert [c["label"] for c in mpc.criteria] == [c.get("label") for c in mpc.summary["criteria"]]
     fig = result.plot(tmp_path / "f.png")
     assert (tmp_path / "f.png").is_file() and fig.axes
     changed = kneecosim.run(
         "fes_step", set={"knee.phi0": 1.2}, stop_time=0.01, output_variables=["knee.phi"],
         progress=False,
     )  # fmt: skip
+    changed = changed.cases["mpc"]
     assert changed.data["knee.phi"][0] == 1.2 and list(changed.data) == ["time", "knee.phi"]
     assert kneecosim.build(["Reference"])[0].name == "Reference.fmu"
     with pytest.raises(kneecosim.errors.UsageError):

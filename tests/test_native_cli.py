@@ -46,8 +46,8 @@ def test_run_native_gives_the_python_result(build_dir, tmp_path, capsys):
     assert main(["run", *common, "--native", "--out", str(tmp_path / "c")]) == 0
     err = capsys.readouterr().err
     assert "native: " in err and "knee -> KneeJointC" in err and "muscle -> DemarQuadricepsC" in err
-    py = column(tmp_path / "py" / "results.csv", "knee.phi")
-    c = column(tmp_path / "c" / "results.csv", "knee.phi")
+    py = column(tmp_path / "py" / "mpc" / "results.csv", "knee.phi")  # fes_step's MPC case
+    c = column(tmp_path / "c" / "mpc" / "results.csv", "knee.phi")
     assert len(py) == len(c) > 100 and np.max(np.abs(py - c)) <= 1e-6
 
 

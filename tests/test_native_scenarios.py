@@ -18,6 +18,7 @@ from kneecosim.orchestration.scenario import load_scenario
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 
 SCENARIOS = ("fes_step", "fes_disturbance", "aan_assist", "aan_resist")
+NO_TWIN = ("FesController", "OrthosisEncoder", "OrthosisMotor")
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +32,8 @@ def test_native_run_matches_the_python_run(build_dir, name):
     native, swapped = native_scenario(scenario)
     assert "knee" in swapped  # the plant at least; every block with a twin
     for comp in native.components.values():
-        assert comp.fmu.endswith("C") or comp.fmu == "FesController"
+        # no twins: the FES controller and the orthosis hardware (realism layer) blocks
+        assert comp.fmu.endswith("C") or comp.fmu in NO_TWIN
 
     def resolve(fmu: str) -> Path:
         return build_fmu(fmu, build_dir)

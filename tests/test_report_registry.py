@@ -123,7 +123,7 @@ def test_the_shipped_scenarios_declare_every_experiment_in_order():
     ]  # fmt: skip
     comparisons = {f"{e.key}.{c.name}" for e in registry.experiments for c in e.comparisons}
     assert {"fes_step.mpc_faster", "fes_disturbance.pp_input_reacts_more"} <= comparisons
-    assert registry.runs["fes_step_pp"].overrides == {"controller.mode": "pole_placement"}
+    assert registry.runs["fes_step_pp"].cases == ("pole_placement",)  # fes_step's PP case
 
 
 def test_the_template_is_package_data():

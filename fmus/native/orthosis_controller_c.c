@@ -56,11 +56,12 @@ static void aan_init(AanController *law, const KneeParams *knee, const AanGains 
 typedef struct {
     double tau_e, lam, s;
     int fault;
+    double command; /* tau_e before the tau_max limit (AanController.last_command) */
 } AanOutput;
 
 /* AanController._fault */
 static AanOutput aan_fault(AanController *law) {
-    AanOutput out = {0.0, law->gains.lambda0, 0.0, 1};
+    AanOutput out = {0.0, law->gains.lambda0, 0.0, 1, 0.0};
     law->primed = 0;
     law->d_abs_delta = 0.0;
     law->fault_count += 1;
@@ -106,6 +107,7 @@ static AanOutput aan_update(AanController *law, double dt, double phi, double dp
     tau_e = k->J * (ddtheta_d - d_lam_e) + k->B * (dtheta_d - lam * e) +
             potential_gradient_theta(k, theta) - g->Kd * s - tau_h; /* eq. (10) */
     if (!(isfinite(tau_e) && isfinite(lam) && isfinite(s))) return aan_fault(law);
+    out.command = tau_e;
     tau_e = py_min(py_max(tau_e, -law->tau_max), law->tau_max);
     out.tau_e = tau_e;
     out.lam = lam;
@@ -131,6 +133,7 @@ static void block_advance(Instance *c, double t, double h) {
     out = aan_update(&c->s.x.law, h, R(phi), R(dphi), R(phi_ref), R(dphi_ref), R(ddphi_ref),
                      R(tau_h), R(tau_hd));
     R(tau_e) = out.tau_e;
+    R(tau_e_command) = out.command;
     R(lam) = out.lam;
     R(s) = out.s;
     IV(fault) = out.fault;
