@@ -51,8 +51,9 @@ def load_components(
                 try:
                     files[path] = FmuFile(path)
                 except Exception as exc:  # noqa: BLE001 - fault boundary: any unreadable FMU
+                    reason = str(exc).removeprefix(f"{path}: ")  # an ArchiveError names it
                     raise ScenarioError(
-                        f"{sc.where}: component '{comp.name}': cannot read FMU {path}: {exc}"
+                        f"{sc.where}: component '{comp.name}': cannot read FMU {path}: {reason}"
                     ) from None
             fmu = files[path]
             step = comp.step if comp.step is not None else sc.step

@@ -36,9 +36,15 @@ MODES = {"segfault": (5, "SIGSEGV"), "abort": (6, "SIGABRT"), "exit0": (7, "exit
 
 @pytest.fixture(scope="module")
 def crash_fmu(tmp_path_factory) -> Path:
+    return build_crash_fmu(tmp_path_factory.mktemp("crash_fmu"))
+
+
+def build_crash_fmu(work: Path) -> Path:
+    """RelCrash.fmu in ``work``: the C fault FMU with fail_status 5 (segfault), 6 (abort) and
+    7 (exit(0)) in doStep from t >= fail_at (also used by bench/reliability_table.py)."""
     from kneecosim.fmus.native_fmu import compile_shared, package_fmu, shared_library_suffix
 
-    work = tmp_path_factory.mktemp("crash_fmu")
+    work.mkdir(parents=True, exist_ok=True)
     source = NATIVE_SOURCE.replace("        if (c->fail_status > 0) {", CRASHES, 1)
     assert source != NATIVE_SOURCE
     (work / "rel_crash.c").write_text(source)
