@@ -20,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from kneecosim.orchestration.cli import main as kneecosim
+from kneecosim.cli import main as kneecosim
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -22,7 +22,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from kneecosim.orchestration import cli
+from kneecosim import cli
 
 EXAMPLES = 15
 SETTINGS = settings(

@@ -11,7 +11,6 @@ import numpy as np
 from kneecosim.orchestration.manipulators import Overrides
 from kneecosim.orchestration.master import GaussSeidel, Jacobi, System
 from kneecosim.orchestration.recorder import Recorder
-from kneecosim.orchestration.runner import run_single
 from kneecosim.orchestration.scenario import scenario_from_dict
 
 
@@ -28,14 +27,24 @@ def _two_references(step_a: float, step_b: float, stop: float) -> dict:
 
 def test_coprime_multirate_steps_cost_no_memory(resolve):
     """Steps of 9973 and 9967 base steps: a precomputed schedule over their least common
-    multiple (99.4 million grid points) would take gigabytes; deciding per step takes none."""
-    scenario = scenario_from_dict(_two_references(9.973, 9.967, 20.0))
+    multiple (99.4 million grid points) would take gigabytes; deciding per step takes none.
+    (A scenario file must divide its run by every step, so the multiples are set on the
+    System's components: the algorithm is what is tested.)"""
+    scenario = scenario_from_dict(_two_references(1e-3, 1e-3, 20.0))
+    system = System(scenario, resolve)
+    system.components["a"].multiple = 9973
+    system.components["b"].multiple = 9967
+    recorder = Recorder(None, system.recorded_names)
     tracemalloc.start()
-    summary, data = run_single(scenario, None, resolve)
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
-    assert summary["status"] == "ok", summary["message"]
+    try:
+        result = system.run(recorder)
+    finally:
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        system.free()
+    assert result.status == "ok", result.message
     assert peak < 50e6, f"peak traced memory {peak / 1e6:.0f} MB"
+    data = recorder.arrays()
     # a steps at t = 0, 9.973, 19.946 (b at 0, 9.967, 19.934); Gauss-Seidel reads its outputs
     # right after each of its steps, so they change in the row one base step later
     changes = np.flatnonzero(np.diff(data["a.phi_ref"]) != 0) + 1

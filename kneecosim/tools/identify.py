@@ -50,7 +50,7 @@ def _wrap(func):
     results checked, so a warning would only be noise around the one-line error."""
 
     def run(args: argparse.Namespace) -> int:
-        from kneecosim.orchestration.cli import UsageError
+        from kneecosim.errors import UsageError
 
         try:
             with warnings.catch_warnings(), np.errstate(all="ignore"):
