@@ -16,10 +16,15 @@ from kneecosim.models.parameters import (
     AAN_LITERATURE,
     EMG_MVC_RMS_MV,
     EMG_SENSOR_NOISE_MV,
+    GAIT2392_MUSCLES,
 )
 
 N_CHANNELS = 4
-MUSCLE_SETS = {"identified": AAN_IDENTIFIED, "literature": AAN_LITERATURE}
+MUSCLE_SETS = {
+    "identified": AAN_IDENTIFIED,
+    "literature": AAN_LITERATURE,
+    "gait2392": GAIT2392_MUSCLES,
+}
 #: Per-muscle Hill parameters an identification file may set ([AAN] Step II, eq. 22).
 MUSCLE_PARAMETERS = {
     "l_o_m": ("m", "optimal fibre length"),

@@ -57,6 +57,13 @@ class OrthosisController(BlockAdapter):
             1e3,
         ),
         Var(
+            "tau_e_command",
+            "output",
+            0.0,
+            "N.m",
+            "Torque the law asks for, before the tau_max limit (tau_e is this clipped)",
+        ),
+        Var(
             "lam",
             "output",
             _G.lambda0,
@@ -99,4 +106,5 @@ class OrthosisController(BlockAdapter):
             self.tau_h,
             self.tau_hd,
         )
+        self.tau_e_command = self._law.last_command
         self.error = self.phi - self.phi_ref

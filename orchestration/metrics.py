@@ -157,6 +157,31 @@ def saturated_fraction(spec: Metric, data: Arrays) -> float:
     return float(np.mean((y <= lo + 1e-9) | (y >= hi - 1e-9)))
 
 
+def time_at_limit(spec: Metric, data: Arrays) -> float:
+    """Time (s) the signal spends at (within 1e-9 of) ``lower`` or ``upper`` in the window."""
+    t, y, _ = _signals(spec, data)
+    lo, hi = _bounds(spec)
+    dt = np.diff(t, append=t[-1])
+    return float(np.sum(dt[(y <= lo + 1e-9) | (y >= hi - 1e-9)]))
+
+
+def value_range(spec: Metric, data: Arrays) -> float:
+    """max - min of the signal over the window: how far it still moves."""
+    return float(np.ptp(_signals(spec, data)[1]))
+
+
+def ripple(spec: Metric, data: Arrays) -> float:
+    """Median, over whole ``period``s of the window, of the peak-to-peak of the signal minus
+    its one-period moving average: the ripple at that period, the slow swing removed."""
+    t, y, _ = _signals(spec, data)
+    n = int(round(float(spec.period) / float(np.median(np.diff(t))))) if t.size > 1 else 0
+    if n < 2 or y.size < 3 * n:
+        raise MetricError(f"metric '{spec.name}': window shorter than 3 periods")
+    residual = (y - np.convolve(y, np.ones(n) / n, mode="same"))[n:-n]
+    periods = residual[: residual.size // n * n].reshape(-1, n)
+    return float(np.median(np.ptp(periods, axis=1)))
+
+
 KINDS: dict[str, Callable[[Metric, Arrays], float]] = {
     "settling_time": settling_time,
     "overshoot": overshoot,
@@ -172,6 +197,9 @@ KINDS: dict[str, Callable[[Metric, Arrays], float]] = {
     "correlation": correlation,
     "saturated_fraction": saturated_fraction,
     "total_variation": total_variation,
+    "time_at_limit": time_at_limit,
+    "range": value_range,
+    "ripple": ripple,
 }
 
 
@@ -196,6 +224,16 @@ def passes(
     if low is not None and not (value > low if strict else value >= low):
         return False
     return bool(high is None or (value < high if strict else value <= high))
+
+
+def criteria_for_case(criteria: list[Criterion], case: str | None) -> list[Criterion]:
+    """The criteria that apply to one case (None: a run outside any case): those without
+    ``cases`` and those naming it, as plain criteria."""
+    return [
+        c.model_copy(update={"cases": None})
+        for c in criteria
+        if c.cases is None or (case is not None and case in c.cases)
+    ]
 
 
 def evaluate_criteria(criteria: list[Criterion], metrics: dict[str, float]) -> list[dict[str, Any]]:

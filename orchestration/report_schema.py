@@ -32,6 +32,9 @@ class ReportRun(FileModel):
         None,
         description="the scenario's criteria (metric names) that hold for this run; default all",
     )
+    cases: list[str] | None = Field(
+        None, description="the scenario's [[cases]] this run runs (names); default all"
+    )
 
 
 class Comparison(FileModel):
@@ -97,6 +100,9 @@ class ReportSpec(FileModel):
             for name in run.criteria or []:
                 if name not in criteria:
                     raise fail(f"report.runs[{i}].criteria: no criterion on '{name}'")
+            for name in run.cases or []:
+                if name not in {c.name for c in scenario.cases}:
+                    raise fail(f"report.runs[{i}].cases: no case '{name}'")
         for i, comp in enumerate(self.comparisons):
             if _ISSUE.search(comp.source):
                 raise fail(
