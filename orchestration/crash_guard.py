@@ -80,9 +80,15 @@ def _send(**message: Any) -> None:
 
 
 def announce_run(
-    scenario: Any, out_dir: Path | None, columns: list[str], instances: list[str]
+    scenario: Any,
+    out_dir: Path | None,
+    columns: list[str],
+    instances: list[str],
+    streamed: bool = True,
 ) -> None:
-    """Tell the parent a run starts writing into ``out_dir`` (no-op unless supervised)."""
+    """Tell the parent a run starts writing into ``out_dir`` (no-op unless supervised);
+    ``streamed``: its rows go to results.csv as they come (not with --format mat/parquet,
+    whose rows a crash loses)."""
     if out_dir is None:
         return
     STEP_CELL[0], STEP_CELL[1] = scenario.start_time, IN_INITIALISATION
@@ -95,6 +101,7 @@ def announce_run(
         start_time=scenario.start_time,
         stop_time=scenario.stop_time,
         step=scenario.step,
+        streamed=streamed,
     )
 
 
@@ -262,7 +269,7 @@ def _after_crash(status: int, cell: Any, state: dict[str, Any], killed: bool) ->
     else:
         message = f"{detail} at t={when:.6g} s, {place}"
     out = Path(run["run"])
-    rows = _whole_rows(out / "results.csv", run["columns"])
+    rows = _whole_rows(out / "results.csv", run["columns"]) if run.get("streamed", True) else 0
     summary = {
         "scenario": run["scenario"],
         "file": run["file"],

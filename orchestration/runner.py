@@ -157,7 +157,9 @@ def run_single(
         keep = plan_recording(scenario, len(system.recorded_names), output_format, out_dir)
         streamed = out_dir / "results.csv" if out_dir and output_format == "csv" else None
         recorder = Recorder(streamed, system.recorded_names, keep=keep)
-        crash_guard.announce_run(scenario, out_dir, recorder.names, list(system.components))
+        crash_guard.announce_run(
+            scenario, out_dir, recorder.names, list(system.components), streamed is not None
+        )
     except BaseException:
         system.free()
         raise
