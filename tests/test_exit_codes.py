@@ -13,6 +13,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from test_crash_guard import crash_fmu  # noqa: F401 - the fixture: its library runs Big.fmu
 from test_faults import run_cli
 
 from kneecosim.errors import MAX_MESSAGE
@@ -176,3 +177,36 @@ def test_a_huge_value_in_an_error_is_cut(knee_scenario, tmp_path):
         "knee.phi0",
     )
     assert len(outcome.stderr) < MAX_MESSAGE + 200
+
+
+def test_a_huge_model_description_error_is_cut(crash_fmu, tmp_path):  # noqa: F811
+    """A plot signal misspelt against an FMU of 50000 outputs: the error lists the recorded
+    columns (all of them by default), a 0.6 MB line before it was cut. (50000, not the issue's
+    200000, to keep the suite fast: the cut does not depend on the length.)"""
+    n = 50_000
+    variables = "".join(
+        f'<ScalarVariable name="v{i}" valueReference="{i}" causality="output" '
+        f'variability="continuous" initial="exact"><Real start="0"/></ScalarVariable>'
+        for i in range(n)
+    )
+    description = (
+        '<?xml version="1.0" encoding="UTF-8"?><fmiModelDescription fmiVersion="2.0" '
+        'modelName="Big" guid="{0}" variableNamingConvention="flat"><CoSimulation '
+        f'modelIdentifier="Big"/><ModelVariables>{variables}</ModelVariables><ModelStructure>'
+        '<Outputs><Unknown index="1"/></Outputs></ModelStructure></fmiModelDescription>'
+    )
+    fmu = tmp_path / "Big.fmu"
+    with zipfile.ZipFile(crash_fmu) as src, zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as dst:
+        library = next(n for n in src.namelist() if n.startswith("binaries/"))
+        dst.writestr(library.replace("RelCrash", "Big"), src.read(library))
+        dst.writestr("modelDescription.xml", description)
+    scenario = tmp_path / "big.toml"
+    scenario.write_text(
+        f'[simulation]\nstop_time = 0.01\nstep = 0.001\n[components.big]\nfmu = "{fmu}"\n'
+        '[plot]\n[[plot.panels]]\nsignals = ["big.nosuch"]\n'
+    )
+    outcome = _expect_usage_error(
+        ["run", str(scenario), "--out", str(tmp_path / "o")], tmp_path, "'big.nosuch'", "cut"
+    )
+    assert len(outcome.stderr) < MAX_MESSAGE + 200
+    assert f"big.v{n - 1}" in outcome.stderr  # the head and the tail of the list are both there
