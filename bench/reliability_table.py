@@ -133,7 +133,7 @@ What holds these rows up (each a module of its own):
   `KNEECOSIM_CRASH_GUARD=0` runs in-process. Cost on fes_step: `python
   bench/bench_crash_guard.py` (CPU time, guard on / off, printed side by side).
 - *Stop signals*: SIGINT, SIGTERM and SIGHUP set the same flag; the parent passes them on; a
-  second one more than 1 s later interrupts at once; a child that does not stop within 10 s
+  second one more than 1 s later interrupts at once; a run that does not stop within 30 s
   (stuck in native code) is killed and reported.
 - *Archives* (`orchestration/safe_archive.py`): every FMU and SSP extraction checks names
   (zip-slip), the total uncompressed size (1 GiB, `KNEECOSIM_MAX_UNZIPPED_MB`) and each

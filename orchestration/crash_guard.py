@@ -15,9 +15,10 @@ the parent
   files live in one private folder: ``tempfile.tempdir``) and exits 1.
 
 SIGTERM and SIGHUP to the parent are passed on to the child, which stops as for Ctrl-C (see
-:class:`~kneecosim.orchestration.guard.RunGuard`); a child that does not stop within
-:data:`STOP_GRACE` seconds is killed and reported the same way. ``KNEECOSIM_CRASH_GUARD=0``
-runs the command in-process (no fork), as do platforms without ``os.fork``.
+:class:`~kneecosim.orchestration.guard.RunGuard`); a run that does not stop within
+:data:`STOP_GRACE` seconds (a step stuck in native code) is killed and reported the same way.
+``KNEECOSIM_CRASH_GUARD=0`` runs the command in-process (no fork), as do platforms without
+``os.fork``.
 """
 
 from __future__ import annotations
@@ -46,8 +47,9 @@ _PHASES = {
     IN_EVENT: "while an event set a variable",
     IN_LOADING: "while loading the FMUs",
 }
-#: Seconds a child gets to stop after SIGTERM / SIGHUP before it is killed.
-STOP_GRACE = 10.0
+#: Seconds a run gets to stop and write its summary after SIGINT / SIGTERM / SIGHUP before its
+#: process is killed (a step stuck in native code cannot see the request).
+STOP_GRACE = 30.0
 _SIGNAL_WHAT = {
     "SIGSEGV": "segmentation fault",
     "SIGABRT": "abort",
@@ -211,7 +213,8 @@ def _parent(pid: int, cell: Any, messages_r: int, relays: dict) -> int:
                     stream.write(data.decode("utf-8", "replace"))
                     stream.flush()
             sent = state["stop_sent"]
-            if sent and not killed and time.monotonic() - sent[0] > STOP_GRACE:
+            running = state["run"] is not None  # its summary not written yet
+            if sent and running and not killed and time.monotonic() - sent[0] > STOP_GRACE:
                 os.kill(pid, signal.SIGKILL)  # stuck in native code: it cannot stop itself
                 killed = True
         _, status = os.waitpid(pid, 0)
