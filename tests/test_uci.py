@@ -259,6 +259,28 @@ def test_unidentifiable_parameters_are_flagged(shipped_run):
             assert len(half["full_at_bounds"]) > 5  # the full 32-parameter set sits on bounds
 
 
+def test_figure_shows_posture_halves_delays_and_credit():
+    import matplotlib.pyplot as plt
+
+    from kneecosim.models.anthropometry import shank_foot_inertia
+    from kneecosim.models.parameters import KneeParams
+    from kneecosim.models.uci_analysis import analyse_half, prepare
+    from kneecosim.tools.emg_torque_plot import emg_torque_figure
+
+    seg = shank_foot_inertia(75.0, 1.75, "male")
+    knee = KneeParams(J=seg.J, tau_g=seg.tau_g, B=FES_HEALTHY.B, K=FES_HEALTHY.K)
+    prep = prepare(read_uci(shipped_recordings()["5Nsen"]), knee, POSTURES["sitting"])
+    halves = [analyse_half(prep, "first"), analyse_half(prep, "second")]
+    fig = emg_torque_figure(prep, halves)
+    texts = [t.get_text() for t in fig.findobj(plt.Text)]
+    plt.close(fig)
+    joined = "\n".join(texts)
+    assert "posture sitting" in joined and "goniometer offset +27.4 deg" in joined
+    assert "1st half" in texts and "2nd half" in texts
+    assert "lead T = " in joined and "electromechanical delay d = " in joined
+    assert "O. Sanchez and J. Sotelo, CC BY 4.0" in joined
+
+
 def test_gait_recording_is_refused_with_one_line(tmp_path, capsys):
     code, out, err = _emg_torque([str(shipped_recordings()["5Nmar"])], capsys)
     assert code == 2

@@ -15,8 +15,18 @@ def _held_out(halves, key: str) -> np.ndarray:
 
 
 def plot_emg_torque(prep, halves, path: Path) -> Path:
+    """``emg_torque_figure`` saved to ``path`` (PNG)."""
+    import matplotlib.pyplot as plt
+
+    fig = emg_torque_figure(prep, halves)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def emg_torque_figure(prep, halves):
     """Angle (with the halves and left-out samples), held-out torques of the plain estimators,
-    the labelled extensions with their delays, and the normalised EMG."""
+    the labelled extensions with their delays, the normalised EMG, and the data credit."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -94,6 +104,4 @@ def plot_emg_torque(prep, halves, path: Path) -> Path:
     )
     fig.text(0.01, 0.005, f"Data: {UCI_CREDIT}", fontsize=7)
     fig.tight_layout(rect=(0, 0.02, 1, 0.97))
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return fig
