@@ -274,7 +274,7 @@ def test_figure_shows_posture_halves_delays_and_credit():
     fig = emg_torque_figure(prep, halves)
     texts = [t.get_text() for t in fig.findobj(plt.Text)]
     plt.close(fig)
-    joined = "\n".join(texts)
+    joined = " | ".join(" ".join(t.split()) for t in texts)  # wrapped labels rejoined
     assert "posture sitting" in joined and "goniometer offset +27.4 deg" in joined
     assert "1st half" in texts and "2nd half" in texts
     assert "lead T = " in joined and "electromechanical delay d = " in joined
