@@ -12,7 +12,12 @@ from typing import Any
 from kneecosim.orchestration import crash_guard
 from kneecosim.orchestration.limits import plan_recording
 from kneecosim.orchestration.master import FmuResolver, RunResult, System
-from kneecosim.orchestration.metrics import MetricError, compute_metrics, evaluate_criteria
+from kneecosim.orchestration.metrics import (
+    MetricError,
+    compute_metrics,
+    criteria_for_case,
+    evaluate_criteria,
+)
 from kneecosim.orchestration.output_formats import describe_columns, write_outputs
 from kneecosim.orchestration.recorder import Recorder, write_summary
 from kneecosim.orchestration.scenario import (
@@ -180,7 +185,8 @@ def run_single(
         try:
             metrics = compute_metrics(scenario.metrics, data)
             summary["metrics"] = metrics
-            summary["criteria"] = evaluate_criteria(scenario.criteria, metrics)
+            criteria = criteria_for_case(scenario.criteria, None)  # a case's were chosen
+            summary["criteria"] = evaluate_criteria(criteria, metrics)
             summary["all_criteria_passed"] = all(c["passed"] for c in summary["criteria"])
         except MetricError as exc:  # a declaration the data cannot meet; anything else is a bug
             metric_error = ScenarioError(f"{scenario.where}: metrics/criteria: {exc}")
@@ -220,6 +226,7 @@ def run_scenario(
         for case in scenario.cases:
             sc = apply_overrides(scenario, case.set, where=f"case '{case.name}'")
             sc = apply_overrides(sc, overrides).renamed(f"{scenario.name}/{case.name}")
+            sc = sc.model_copy(update={"criteria": criteria_for_case(sc.criteria, case.name)})
             case_summary, data = run_single(
                 sc, out_dir / case.name, resolve_fmu, progress, abandon_hung_steps, output_format
             )

@@ -101,6 +101,9 @@ def execute_run(spec: RunSpec, ctx: ReportContext, out: Path, figure: bool) -> R
     folder = out / "runs" / spec.name
     t0 = time.perf_counter()
     scenario = load_scenario(spec.scenario)
+    if spec.cases is not None:  # the report run's cases only
+        chosen = [c for c in scenario.cases if c.name in spec.cases]
+        scenario = scenario.model_copy(update={"cases": chosen})
     error = None
     try:
         summary = run_scenario(scenario, folder, ctx.resolve, dict(spec.overrides), figure=figure)
@@ -139,6 +142,8 @@ def criteria_checks(result: RunResult, experiment: str) -> list[Check]:
         for spec in result.scenario.criteria:
             if result.spec.agreed is not None and spec.metric not in result.spec.agreed:
                 continue
+            if spec.cases is not None and c.name not in spec.cases:
+                continue  # a criterion of the scenario's other cases
             got = by_metric.get(spec.metric)
             why = None if got else f"not measured ({result.error or f'{c.status}: {c.message}'})"
             out.append(
