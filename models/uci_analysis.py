@@ -56,7 +56,7 @@ from kneecosim.models.reduced_muscle_fit import (
     fit_single_gain,
     identify_reduced,
 )
-from kneecosim.models.uci_emg import UciRecording, knee_angle
+from kneecosim.models.uci_emg import UCI_CHANNELS, UciRecording, knee_angle
 
 ESTIMATORS: dict[str, str] = {
     "rt_literature_gain": "real-time, literature set x 1 fitted gain",
@@ -218,8 +218,9 @@ def prepare(
 def levels(env: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(rest, mvc) per channel: envelope minimum and maximum over ``mask``."""
     rest, mvc = env[mask].min(axis=0), env[mask].max(axis=0)
-    if np.any(mvc <= rest):
-        raise ValueError("an EMG channel is constant over the fit samples")
+    flat = [UCI_CHANNELS[k] for k in np.nonzero(~(mvc > rest))[0]]
+    if flat:
+        raise ValueError(f"EMG channel(s) {', '.join(flat)} constant (silent) over the fit half")
     return rest, mvc
 
 

@@ -299,6 +299,17 @@ def test_constant_angle_and_malformed_recordings_exit_2(tmp_path, capsys):
     flat.write_text(_header() + "\n".join("\t".join(f"{v:g}" for v in r) for r in rows) + "\n")
     code, _, err = _emg_torque([str(flat), "--out-dir", str(tmp_path / "o")], capsys)
     assert code == 2 and "no movement" in err and err.count("\n") == 1
+    silent = _write(tmp_path / "silentsen.txt", n=8000)
+    lines = silent.read_text().split("\n")
+    head = lines.index("") + 1
+    for k in range(head, len(lines)):
+        if lines[k]:
+            cells = lines[k].split("\t")
+            cells[2] = "0"  # VM silent
+            lines[k] = "\t".join(cells)
+    silent.write_text("\n".join(lines))
+    code, _, err = _emg_torque([str(silent), "--out-dir", str(tmp_path / "o")], capsys)
+    assert code == 2 and "EMG channel(s) VM constant" in err and err.count("\n") == 1
     bad = _write(tmp_path / "badsen.txt", row="1\t2\t3")
     code, _, err = _emg_torque([str(bad), "--out-dir", str(tmp_path / "o")], capsys)
     assert code == 2 and "expected 5 tab-separated columns" in err and err.count("\n") == 1
