@@ -37,10 +37,12 @@ def host_cycles(fmu: Path, cycles: int, build_dir: Path) -> tuple[int, str]:
     """(successful cycles, ldd verdict) of one native FMU in the C host with env -i."""
     md = fmpy.read_model_description(str(fmu))
     outputs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    step = float(md.defaultExperiment.stepSize)  # a sampled controller runs at its period
+    n_rows = round(0.2 / step) + 1
     ok = 0
     for _ in range(cycles):
-        result = run_in_c_host(fmu, 0.2, 1e-3, {}, outputs[:2], {}, build_dir)
-        ok += result.returncode == 0 and len(result.stdout.split()) == 201
+        result = run_in_c_host(fmu, 0.2, step, {}, outputs[:2], {}, build_dir)
+        ok += result.returncode == 0 and len(result.stdout.split()) == n_rows
     with tempfile.TemporaryDirectory() as tmp, zipfile.ZipFile(fmu) as zf:
         binary = next(n for n in zf.namelist() if n.startswith("binaries/"))
         zf.extract(binary, tmp)

@@ -138,5 +138,50 @@ def wearer_data() -> str:
     return header("wearer_c", lines)
 
 
+def fes_controller_data() -> str:
+    """<fes_controller>_c_data.h: what FesControlLaw takes from models.parameters beside the FMU
+    variables: the observer's tuning, the fail-safe limits, the MPC's output limits and slack
+    weights, and the models' own constants (observer step cap, DAQP's infinity, bias gap)."""
+    from kneecosim.models import fes_controller, mpc, observer
+    from kneecosim.models.parameters import DEFAULT_FES_SAFETY, DEFAULT_MPC, DEFAULT_OBSERVER
+
+    o, lim, m = DEFAULT_OBSERVER, DEFAULT_FES_SAFETY, DEFAULT_MPC
+    if not o.estimate_disturbance:
+        raise ValueError("the native FesController implements the bias-augmented observer only")
+    values = {
+        "OBSERVER_MEASUREMENT_NOISE": o.measurement_noise,
+        "OBSERVER_MAX_SUBSTEP": o.max_substep,
+        "OBSERVER_DISTURBANCE_NOISE": o.disturbance_noise,
+        "OBSERVER_DISTURBANCE_INITIAL_STD": o.disturbance_initial_std,
+        "SAFETY_PHI_MIN": lim.phi_range[0],
+        "SAFETY_PHI_MAX": lim.phi_range[1],
+        "SAFETY_DPHI_MAX": lim.dphi_max,
+        "SAFETY_KC_MIN": lim.Kc_range[0],
+        "SAFETY_KC_MAX": lim.Kc_range[1],
+        "SAFETY_FC_MIN": lim.Fc_range[0],
+        "SAFETY_FC_MAX": lim.Fc_range[1],
+        "SAFETY_REFERENCE_MAX": lim.reference_max,
+        "MPC_PHI_MIN": m.phi_min,
+        "MPC_PHI_MAX": m.phi_max,
+        "MPC_SLACK_WEIGHT": m.slack_weight,
+        "MPC_SLACK_LINEAR_WEIGHT": m.slack_linear_weight,
+        "MAX_OBSERVER_DT": fes_controller.MAX_OBSERVER_DT,
+        "DAQP_INFINITY": mpc._INF,
+        "BIAS_MAX_GAP": observer.AccelerationBiasEstimator(1.0).max_gap,
+    }
+    lines = [f"#define {k} {c_double(v)}" for k, v in values.items()]
+    lines += [
+        f"#define OBSERVER_PROCESS_NOISE {c_array(o.process_noise)}",
+        f"#define OBSERVER_INITIAL_STD {c_array(o.initial_std)}",
+        f"#define SENSE_ACTIVE {mpc._ACTIVE}",
+        f"#define SENSE_LOWER {mpc._LOWER}",
+    ]
+    return header("fes_controller_c", lines)
+
+
 #: Twin FMU name -> function writing its data header (twins that need model constants).
-DATA = {"EmgTorqueEstimatorC": estimator_data, "WearerC": wearer_data}
+DATA = {
+    "EmgTorqueEstimatorC": estimator_data,
+    "WearerC": wearer_data,
+    "FesControllerC": fes_controller_data,
+}

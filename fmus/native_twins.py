@@ -51,6 +51,7 @@ class Twin:
     python_fmu: str
     source: str
     numpy_random: bool = False  # links numpy's libnpyrandom (numpy_random.h)
+    daqp: bool = False  # compiles DAQP's C library in (the MPC's QP solver)
 
 
 #: Twin FMU name -> Twin. Only complete twins whose differential tests pass are listed.
@@ -63,6 +64,7 @@ TWINS: dict[str, Twin] = {
         Twin("OrthosisControllerC", "OrthosisController", "orthosis_controller_c.c"),
         Twin("EmgTorqueEstimatorC", "EmgTorqueEstimator", "emg_torque_estimator_c.c"),
         Twin("WearerC", "Wearer", "wearer_c.c", numpy_random=True),
+        Twin("FesControllerC", "FesController", "fes_controller_c.c", daqp=True),
     )
 }
 
@@ -176,6 +178,10 @@ def source_digest(twin: Twin, adapter: type) -> str:
     digest.update(data_header(twin).encode())
     if twin.numpy_random:
         digest.update(numpy_random_library()[0].read_bytes())
+    if twin.daqp:
+        from importlib.metadata import version
+
+        digest.update(f"daqp {version('daqp')}".encode())
     return digest.hexdigest()
 
 
@@ -209,6 +215,12 @@ def build_twin_fmu(name: str, adapter: type, fmu_path: Path) -> Path:
             library_path, header_dir = numpy_random_library()
             inputs.append(library_path)
             include_dirs.append(header_dir)
+        if twin.daqp:
+            from kneecosim.fmus.daqp_source import daqp_sources
+
+            daqp_c, daqp_include = daqp_sources()
+            inputs += daqp_c
+            include_dirs.append(daqp_include)
         library = compile_shared(
             inputs, work / f"{name}{shared_library_suffix()}", include_dirs=include_dirs
         )

@@ -411,6 +411,87 @@ def test_wearer_twin_refuses_what_the_python_fmu_refuses(pair, case):
     assert reason and refusal(c, WEARER_BAD[case]) == reason
 
 
+# -- FesControllerC ------------------------------------------------------------------------------
+def fes_inputs(seed: int, n: int, observer: bool, nan_every: int = 0):
+    """A knee moving towards a 45 deg set point with random perturbations, muscle states from
+    a plausible range; NaN angles (faults) every ``nan_every`` steps."""
+    rng = np.random.default_rng(seed)
+    k = np.arange(n)
+    phi = 0.8 + 0.75 * np.exp(-k / 60.0) + rng.normal(0.0, 0.01, n)
+    dphi = np.gradient(phi, 0.01) + rng.normal(0.0, 0.05, n)
+    Kc = 2000.0 + 800.0 * np.sin(k * 0.05) + rng.normal(0.0, 50.0, n)
+    Fc = 150.0 + 60.0 * np.sin(k * 0.05 + 0.3) + rng.normal(0.0, 5.0, n)
+    phi_ref = np.where(k < 20, math.pi / 2, math.pi / 4)
+
+    def inputs(i: int, t: float) -> dict[str, float]:
+        values = dict(phi=phi[i], phi_ref=phi_ref[i])
+        if not observer:
+            values.update(dphi=dphi[i], Kc=Kc[i], Fc=Fc[i])
+        if nan_every and i % nan_every == nan_every - 1:
+            values.update(phi=math.nan)
+        return {name: float(v) for name, v in values.items()}
+
+    return inputs
+
+
+FES_CASES = {
+    "mpc": ({"mode": "mpc"}, 1e-6),
+    "mpc, observer": ({"mode": "mpc", "use_observer": True}, 1e-6),
+    "mpc, short horizon, set point": (
+        {"mode": "mpc", "Np": 12, "Nu": 3, "reference_time_constant": 0.0, "R": 2.0},
+        1e-6,
+    ),
+    "pole placement": ({"mode": "pole_placement"}, 1e-9),
+    "pole placement, observer, no bias": (
+        {"mode": "pole_placement", "use_observer": True, "bias_time_constant": 0.0},
+        1e-9,
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(FES_CASES))
+def test_fes_controller_twin(pair, case):
+    py, c = pair("FesControllerC")
+    params, tolerance = FES_CASES[case]
+    steps = [0.01] * 200
+    inputs = fes_inputs(9, len(steps), bool(params.get("use_observer")), nan_every=67)
+    a, b = drive(py, params, inputs, steps), drive(c, params, inputs, steps)
+    assert a.failure is None and b.failure is None, (a.failure, b.failure)
+    assert a.names == b.names
+    alphas = np.minimum(a.rows[:, a.names.index("alpha")], b.rows[:, b.names.index("alpha")])
+    for name in ("alpha", "pulse_width", "v", "fault"):
+        x, y = a.rows[:, a.names.index(name)], b.rows[:, b.names.index(name)]
+        if name == "pulse_width":  # it jumps from 0 to pw_threshold as alpha leaves 0
+            x, y = x[alphas > 1e-9], y[alphas > 1e-9]
+            scale = a.rows[:, a.names.index(name)].max()
+        else:
+            scale = max(1.0, float(np.abs(x).max()))
+        error = float(np.max(np.abs(x - y))) / scale
+        assert error <= tolerance, f"{name}: max difference {error:.3g} (of {scale:.3g})"
+    alpha = a.rows[:, a.names.index("alpha")]
+    assert 0.0 < alpha.max() <= 1.0 and alpha.min() >= 0.0 and np.ptp(alpha) > 0.05
+    assert_rollback_is_exact(py, c, params, inputs, steps)
+
+
+FES_BAD = {
+    "mode": {"mode": "pid"},
+    "horizons": {"Np": 5, "Nu": 8},
+    "v_scale": {"v_scale": -1.0},
+    "poles": {"pole2": 0.0},
+    "bias": {"bias_time_constant": -0.5},
+    "inertia": {"J": 0.0},
+    "step": {"Ts": 0.02},
+}
+
+
+@pytest.mark.parametrize("case", sorted(FES_BAD))
+def test_fes_controller_twin_refuses_what_the_python_fmu_refuses(pair, case):
+    py, c = pair("FesControllerC")
+    steps = (0.01,) * 3
+    reason = refusal(py, FES_BAD[case], steps)
+    assert reason and refusal(c, FES_BAD[case], steps) == reason
+
+
 # -- no Python in the host -----------------------------------------------------------------------
 #: Real start values for the C host run (it sets Reals only): inputs that make each block work.
 HOST_SETS = {
@@ -420,6 +501,7 @@ HOST_SETS = {
     "OrthosisControllerC": {"phi": 1.0, "tau_h": 2.0, "tau_hd": 0.5},
     "EmgTorqueEstimatorC": {"emg_1": 0.3, "emg_3": -0.2, "dphi": 0.4},
     "WearerC": {"dphi": 0.4, "phi": 1.0},
+    "FesControllerC": {"phi": 1.2, "phi_ref": 0.8, "Kc": 1000.0, "Fc": 100.0},
 }
 
 
@@ -449,9 +531,10 @@ def test_twin_runs_in_a_c_host_with_an_empty_environment(pair, name, build_dir, 
     md = fmpy.read_model_description(str(c))
     outputs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
     sets = HOST_SETS[name]
-    expected = fmpy_rows(c, sets, outputs, 0.3, 1e-3)
+    step = float(md.defaultExperiment.stepSize)  # the controller runs at its period Ts
+    expected = fmpy_rows(c, sets, outputs, 0.3, step)
     for _ in range(3):  # load, step, free, exit: three whole cycles, each in a new process
-        result = run_in_c_host(c, 0.3, 1e-3, sets, outputs, {}, build_dir)
+        result = run_in_c_host(c, 0.3, step, sets, outputs, {}, build_dir)
         assert result.returncode == 0, result.stderr
         rows = np.array([[float(x) for x in line.split(",")] for line in result.stdout.split()])
         assert np.array_equal(rows[:, 1:], expected[:, 1:])

@@ -45,6 +45,7 @@ typedef struct {
     fmi2CallbackFunctions cb;
     fmi2Boolean logging;
     char fault[1280]; /* the first failure (BlockAdapter._fault); "" if none */
+    void *resources;  /* BLOCK_RESOURCES: the block's own memory, not part of the FMU state */
 } Instance;
 
 /* The block's variables by name: R(phi), IV(seed), SV(kind). */
@@ -55,6 +56,16 @@ typedef struct {
 static void block_setup(Instance *c);
 static void block_initial_outputs(Instance *c);
 static void block_advance(Instance *c, double t, double h);
+#ifdef BLOCK_RESOURCES
+static void block_free_resources(void *resources);
+#endif
+
+static void free_resources(Instance *c) {
+#ifdef BLOCK_RESOURCES
+    if (c->resources != NULL) block_free_resources(c->resources);
+#endif
+    c->resources = NULL;
+}
 
 static const double START_R[N_VARS] = START_REALS;
 static const int START_I[N_VARS] = START_INTS;
@@ -155,6 +166,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 void fmi2FreeInstance(fmi2Component c) {
     Instance *inst = (Instance *)c;
     if (inst == NULL) return;
+    free_resources(inst);
     free(inst->name);
     free(inst);
 }
@@ -198,6 +210,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
     if (c == NULL) return fmi2Error;
     reset_state(&((Instance *)c)->s);
     ((Instance *)c)->fault[0] = '\0';
+    free_resources((Instance *)c);
     return fmi2OK;
 }
 
