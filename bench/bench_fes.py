@@ -1,15 +1,18 @@
-"""Benchmark of the FES chain, printed side by side (not part of the test suite).
+"""Benchmark of the co-simulation cost, printed side by side (not part of the test suite).
 
     python bench/bench_fes.py [--repeat 3]
 
+Everything is WARM (one untimed run of each first: the first call pays the lazy imports and the
+FMU instantiation caches) and measured in CPU time of this process (``time.process_time``), so
+that other load on the shared machine does not blur the ratios; each figure is the best of
+``--repeat`` runs, co-simulation and plain loop alternating in one process.
+
 1. MPC solve time in the loop (median, p99), as reported by the controller FMU every 10 ms;
-2. wall time and real-time factor of ``fes_step`` (10 s simulated) through the master;
-3. the master's overhead: its run's CPU time against a bare loop making exactly the same
-   fmi2SetReal / fmi2DoStep / fmi2GetReal calls on the same FMUs (the FMUs' own work included);
-   CPU time, so that other load on the machine does not blur the ratio;
-4. co-simulation against the same models integrated in one plain Python loop
-   (``kneecosim.models.fes_closed_loop``).
-Each figure is the best of ``--repeat`` runs.
+2. fes_step (10 s simulated) through the master against the same models in one plain Python loop
+   (``kneecosim.models.fes_closed_loop``), and the master against the bare FMU calls it makes;
+3. aan_assist (49 s at 1 kHz) through the master against its plain loop
+   (``kneecosim.models.aan_closed_loop``), and each FMU's doStep cost per step.
+The master's figures include instantiation and initialisation (the plain loops' set-up too).
 """
 
 from __future__ import annotations
@@ -21,27 +24,26 @@ from pathlib import Path
 
 import numpy as np
 
-from kneecosim.orchestration.cli import fmu_resolver
-from kneecosim.tools.measure import (
-    MEASURE_SOLVE_TIME,
-    master_overhead,
-    mpc_solve_times,
-    run_master,
-)
+from kneecosim.app.resolve import fmu_resolver
+from kneecosim.tools.measure import MEASURE_SOLVE_TIME, master_overhead, mpc_solve_times, run_master
 
 REPO = Path(__file__).resolve().parent.parent
 
 
-def run_plain() -> float:
+def cpu(fn, *args) -> tuple[float, object]:
+    t0 = time.process_time()
+    out = fn(*args)
+    return time.process_time() - t0, out
+
+
+def run_plain() -> None:
     from kneecosim.models.fes_closed_loop import simulate_fes
 
-    t0 = time.perf_counter()
     simulate_fes()
-    return time.perf_counter() - t0
 
 
 def run_aan(resolve) -> dict:
-    """aan_assist (49 s at 1 kHz) through the master: wall time and each FMU's cost per step."""
+    """aan_assist (49 s at 1 kHz) through the master: its summary (wall time, costs)."""
     from kneecosim.orchestration.runner import run_single
     from kneecosim.orchestration.scenario import load_scenario
 
@@ -51,12 +53,10 @@ def run_aan(resolve) -> dict:
     return summary
 
 
-def run_plain_aan() -> float:
+def run_plain_aan() -> None:
     from kneecosim.models.aan_closed_loop import assist_schedule, run_aan_closed_loop
 
-    t0 = time.perf_counter()
     run_aan_closed_loop(49.0, assist_schedule())
-    return time.perf_counter() - t0
 
 
 def main() -> None:
@@ -65,43 +65,44 @@ def main() -> None:
     args = parser.parse_args()
     resolve = fmu_resolver()
     step = REPO / "scenarios" / "fes_step.toml"
-    resolve("KneeJoint")  # build once, outside the timings
 
-    totals, plains, solves = [], [], []
+    run_master(step, resolve, MEASURE_SOLVE_TIME)  # warm-up: imports, builds, caches
+    run_plain()
+    fes, plain, solves = [], [], []
     for _ in range(args.repeat):
-        total, _, data = run_master(step, resolve, MEASURE_SOLVE_TIME)
-        totals.append(total)
-        plains.append(run_plain())
+        t, (_, _, data) = cpu(run_master, step, resolve, MEASURE_SOLVE_TIME)
+        fes.append(t)
+        plain.append(cpu(run_plain)[0])
         solves.extend(float(s) for s in mpc_solve_times(data))  # one per 10 ms period
     overhead = master_overhead(step, resolve, args.repeat, MEASURE_SOLVE_TIME)
-    aan = min((run_aan(resolve) for _ in range(args.repeat)), key=lambda s: s["wall_time"])
-    aan_plain = min(run_plain_aan() for _ in range(args.repeat))
-    per_step = {name: wall / aan["steps"] * 1e6 for name, wall in aan["fmu_step_wall_time"].items()}
 
-    simulated = 10.0
+    run_aan(resolve)
+    run_plain_aan()
+    aan, aan_plain, summaries = [], [], []
+    for _ in range(args.repeat):
+        t, summary = cpu(run_aan, resolve)
+        aan.append(t)
+        summaries.append(summary)
+        aan_plain.append(cpu(run_plain_aan)[0])
+    best = min(summaries, key=lambda s: s["wall_time"])
+    per_step = {n: w / best["steps"] * 1e6 for n, w in best["fmu_step_wall_time"].items()}
+
     solve_ms = np.array(solves) * 1e3
     rows = [
-        (
-            "MPC solve time, median",
-            f"{statistics.median(solve_ms):.3f} ms",
-            "< 0.2 ms ([FES]: 20 ms)",
-        ),
+        ("MPC solve time, median", f"{statistics.median(solve_ms):.3f} ms", "< 0.2 ms"),
         ("MPC solve time, p99", f"{np.percentile(solve_ms, 99):.3f} ms", ""),
-        ("fes_step wall time (10 s simulated)", f"{min(totals):.3f} s", "< 2 s"),
-        ("fes_step real-time factor", f"{simulated / min(totals):.1f} x", ""),
-        ("master loop / bare FMU calls (CPU time)", f"{overhead['ratio']:.3f}", "< 1.3"),
-        ("co-simulation / plain Python loop", f"{min(totals) / min(plains):.2f}", ""),
-        ("  (plain Python loop wall time)", f"{min(plains):.3f} s", ""),
-        ("aan_assist wall time (49 s at 1 kHz)", f"{aan['wall_time']:.2f} s", ""),
-        ("aan_assist real-time factor", f"{aan['real_time_factor']:.1f} x", ">= 3 x"),
-        ("aan_assist co-simulation / plain Python loop", f"{aan['wall_time'] / aan_plain:.2f}", ""),
-        *(
-            (f"  {name}: doStep cost per step", f"{cost:.1f} us", "")
-            for name, cost in per_step.items()
-        ),
+        ("fes_step co-simulation, CPU (10 s simulated)", f"{min(fes):.3f} s", ""),
+        ("fes_step plain Python loop, CPU", f"{min(plain):.3f} s", ""),
+        ("fes_step co-simulation / plain loop", f"{min(fes) / min(plain):.2f}", "<= 1.5"),
+        ("fes_step master / bare FMU calls (CPU)", f"{overhead['ratio']:.3f}", "< 1.3"),
+        ("aan_assist co-simulation, CPU (49 s at 1 kHz)", f"{min(aan):.3f} s", ""),
+        ("aan_assist plain Python loop, CPU", f"{min(aan_plain):.3f} s", ""),
+        ("aan_assist co-simulation / plain loop", f"{min(aan) / min(aan_plain):.2f}", "<= 1.3"),
+        ("aan_assist real-time factor (wall)", f"{best['real_time_factor']:.1f} x", ">= 3 x"),
+        *((f"  {n}: doStep cost per step (wall)", f"{c:.1f} us", "") for n, c in per_step.items()),
     ]
     width = max(len(r[0]) for r in rows)
-    print(f"{'measure':<{width}}  {'value':>12}  target")
+    print(f"{'measure':<{width}}  {'value':>12}  target   (best of {args.repeat}, warm)")
     for name, value, target in rows:
         print(f"{name:<{width}}  {value:>12}  {target}")
 

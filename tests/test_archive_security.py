@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from kneecosim.cli import main
 from kneecosim.orchestration import safe_archive
-from kneecosim.orchestration.cli import main
 from kneecosim.orchestration.safe_archive import ArchiveError, check_archive, extract_archive
 
 ZEROS_MIB = 300  # deflates about 1000:1, far over the default ratio cap of 200

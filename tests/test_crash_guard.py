@@ -36,9 +36,15 @@ MODES = {"segfault": (5, "SIGSEGV"), "abort": (6, "SIGABRT"), "exit0": (7, "exit
 
 @pytest.fixture(scope="module")
 def crash_fmu(tmp_path_factory) -> Path:
+    return build_crash_fmu(tmp_path_factory.mktemp("crash_fmu"))
+
+
+def build_crash_fmu(work: Path) -> Path:
+    """RelCrash.fmu in ``work``: the C fault FMU with fail_status 5 (segfault), 6 (abort) and
+    7 (exit(0)) in doStep from t >= fail_at (also used by bench/reliability_table.py)."""
     from kneecosim.fmus.native_fmu import compile_shared, package_fmu, shared_library_suffix
 
-    work = tmp_path_factory.mktemp("crash_fmu")
+    work.mkdir(parents=True, exist_ok=True)
     source = NATIVE_SOURCE.replace("        if (c->fail_status > 0) {", CRASHES, 1)
     assert source != NATIVE_SOURCE
     (work / "rel_crash.c").write_text(source)
@@ -260,8 +266,8 @@ def test_a_very_long_run_needing_memory_is_refused_up_front(crash_fmu, tmp_path)
 
 def test_a_run_without_metrics_streams_and_keeps_no_rows(crash_fmu, tmp_path, monkeypatch):
     """Over the cap with nothing needing memory: results.csv gets every row, memory none."""
+    from kneecosim.cli import main
     from kneecosim.orchestration import recorder as recorder_module
-    from kneecosim.orchestration.cli import main
 
     monkeypatch.setenv("KNEECOSIM_MAX_VALUES", "100")  # 11 rows x 3 columns = 33 fits
     monkeypatch.setenv("KNEECOSIM_CRASH_GUARD", "0")  # in this process, to see the Recorder
