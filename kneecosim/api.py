@@ -162,6 +162,7 @@ def run(
         A failed run is a Result too (``result.ok`` is False, ``result.summary["message"]``
         and ``["fmu_log"]`` say why); bad input raises.
     """
+    from kneecosim.orchestration.metrics import criteria_for_case
     from kneecosim.orchestration.runner import run_scenario, run_single
 
     options = RunOptions(
@@ -190,6 +191,8 @@ def run(
     for case in sc.cases:  # as run_scenario: the case's set, then ``set``
         one = apply_overrides(sc, case.set, where=f"case '{case.name}'")
         one = apply_overrides(one, overrides).renamed(f"{sc.name}/{case.name}")
+        # the case's own criteria, as run_scenario chooses them (``cases = [...]`` in a criterion)
+        one = one.model_copy(update={"criteria": criteria_for_case(one.criteria, case.name)})
         summary, data = run_single(one, None, resolve, progress=progress)
         summary.update(case=case.name, label=case.display)
         cases[case.name] = Result(one, summary, data)
