@@ -20,6 +20,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable
 
 from kneecosim.orchestration import crash_guard
+from kneecosim.orchestration.fmi import as_view
 from kneecosim.orchestration.loading import Component
 from kneecosim.orchestration.outcome import RunFailure
 
@@ -32,7 +33,7 @@ def read_outputs(comp: Component, sim_time: float) -> None:
     buf = ports.outputs
     if buf is not None:
         comp.slave.get_reals(buf)
-        total = sum(buf.values)
+        total = sum(buf.view)
         if total != total or total in (math.inf, -math.inf):  # cheap: one sum per call
             non_finite(comp, sim_time)
     if ports.output_groups:
@@ -119,13 +120,15 @@ def step_closure(
         return generic
 
     handle, set_real, get_real, do_step, check = fast
-    sources = ports.input_sources
+    sources = [(as_view(source), j) for source, j in ports.input_sources]  # same memory
     ins = None if ports.inputs is None or not exchange else ports.inputs
     outs = None if ports.outputs is None or not exchange else ports.outputs
     in_vrs, in_n, in_values = (ins.vrs, ins.n, ins.values) if ins is not None else (None, 0, None)
+    in_view = ins.view if ins is not None else None
     out_vrs, out_n, out_values = (
         (outs.vrs, outs.n, outs.values) if outs is not None else (None, 0, None)
     )
+    out_view = outs.view if outs is not None else None
     step_failed = slave.step_failed
     in_groups = ports.input_groups if exchange else None
     out_groups = ports.output_groups if exchange else None
@@ -138,7 +141,7 @@ def step_closure(
             ports.write_groups(slave)
         if in_values is not None:
             for i, (source, j) in enumerate(sources):
-                in_values[i] = source[j]
+                in_view[i] = source[j]
             status = set_real(handle, in_vrs, in_n, in_values)
             if status > 1:
                 check("fmi2SetReal", status)
@@ -155,7 +158,7 @@ def step_closure(
             status = get_real(handle, out_vrs, out_n, out_values)
             if status > 1:
                 check("fmi2GetReal", status)
-            total = sum(out_values)
+            total = sum(out_view)
             if total - total != 0.0:  # NaN or inf somewhere (one sum per call)
                 non_finite(comp, t + h)
         if out_groups:

@@ -43,7 +43,8 @@ def _progress_bar(scenario: Scenario, enabled: bool) -> tuple[Callable[[float], 
     )
 
     def update(t: float) -> None:
-        bar.update(round(t - scenario.start_time - bar.n, 6))
+        done = min(round(t - scenario.start_time, 6), bar.total)  # never past the end
+        bar.update(done - bar.n)
 
     return update, bar
 

@@ -17,7 +17,7 @@ from typing import Any
 
 from kneecosim.orchestration.algorithm import Algorithm, StepTiming, make_algorithm, read_outputs
 from kneecosim.orchestration.crash_guard import IN_EVENT
-from kneecosim.orchestration.fmi import FmuFile, TerminationRequest
+from kneecosim.orchestration.fmi import FmuFile, TerminationRequest, as_view
 from kneecosim.orchestration.guard import RunGuard
 from kneecosim.orchestration.loading import Component, FmuResolver, load_components
 from kneecosim.orchestration.manipulators import Manipulator, ScheduledEvents
@@ -99,10 +99,17 @@ class System:
             var = comp.fmu.variables[element.split("[", 1)[0]]
             as_float = values is not None and exact_in_float(var) and var.kind != "real"
             plan.append((values, index, as_float))
-        if not any(as_float for _, _, as_float in plan):
-            pairs = [(values, i) for values, i, _ in plan]
-            return lambda t: [t, *[values[i] for values, i in pairs]]
-        return lambda t: [t, *[float(v[i]) if f else v[i] for v, i, f in plan]]
+        # one expression per column, compiled once: the row is built without a loop (a row per
+        # base step is on the hot path). Only buffer numbers and indices go into the source.
+        buffers: dict[int, Any] = {}
+        cells = []
+        for values, index, as_float in plan:
+            name = f"b{buffers.setdefault(id(values), len(buffers))}"
+            cells.append(f"float({name}[{int(index)}])" if as_float else f"{name}[{int(index)}]")
+        namespace: dict[str, Any] = {"float": float}
+        for values, _, _ in plan:
+            namespace[f"b{buffers[id(values)]}"] = as_view(values)  # faster to read
+        return eval(f"lambda t: [t, {', '.join(cells)}]", namespace)  # noqa: S307
 
     def initialise(self, algorithm: Algorithm | None = None, timing: StepTiming | None = None):
         """Wire the ports, apply start values, initialise every FMU and pass the initial outputs
