@@ -67,6 +67,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from kneecosim.orchestration.metrics import criteria_for_case
 from kneecosim.orchestration.scenario import Scenario, ScenarioError, apply_overrides, load_scenario
 from kneecosim.orchestration.sweep_cluster import dispatch, run_here
 from kneecosim.orchestration.sweep_figure import plot_sweep
@@ -171,11 +172,9 @@ def run_sweep(
     """
     spec = load_sweep(sweep_file)
     base = load_scenario(spec.base)
-    if base.cases:
-        raise ScenarioError(
-            f"{spec.path}: the base {spec.base.name} has [[cases]]; a sweep makes its own cases "
-            "(vary the cases' settings with a values parameter instead)"
-        )
+    # A sweep makes its own cases: it runs the base's components as written (the paper-law
+    # default), not the base's [[cases]], and only the criteria that are not case-specific.
+    base = base.model_copy(update={"cases": [], "criteria": criteria_for_case(base.criteria, None)})
     timing = {
         key: value
         for key, value in (("stop_time", spec.stop_time), ("output_interval", spec.output_interval))

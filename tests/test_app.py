@@ -40,6 +40,15 @@ def test_orchestration_never_imports_the_app_layer():
             assert not fmus, f"{path.name} imports {fmus}"
 
 
+def run_folders(out: Path) -> list[Path]:
+    """The folders holding a run's results.csv: ``out`` itself, or one per case."""
+    if (out / "results.csv").is_file():
+        return [out]
+    folders = sorted(p.parent for p in out.glob("*/results.csv"))
+    assert folders, f"no results in {out}"
+    return folders
+
+
 def run_cli(*argv: str, capsys) -> tuple[int, str, str]:
     code = cli.main(list(argv))
     captured = capsys.readouterr()
@@ -71,7 +80,7 @@ def test_a_scenario_by_name_from_any_folder(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     code, out, err = run_cli("run", "fes_step", "--quiet", capsys=capsys)
     assert code == 0, err
-    assert (tmp_path / "runs" / "fes_step" / "results.csv").is_file()
+    assert run_folders(tmp_path / "runs" / "fes_step")
     code, _, err = run_cli("run", "fes_stp", capsys=capsys)
     assert code == 2 and "neither a scenario file nor a shipped scenario" in err
     assert "fes_step" in err
@@ -83,10 +92,11 @@ def test_output_interval_and_variables_give_exactly_those(tmp_path, capsys):
     args += ["--output-interval", "0.01", "--output-variables", "knee.phi"]
     code, _, err = run_cli(*args, capsys=capsys)
     assert code == 0, err
-    header = (out / "results.csv").read_text().splitlines()[0]
-    assert header == "time,knee.phi"
-    data = read_results(out / "results.csv")
-    assert np.allclose(data["time"], np.arange(51) * 0.01, rtol=0, atol=1e-12)
+    for folder in run_folders(out):  # every case
+        header = (folder / "results.csv").read_text().splitlines()[0]
+        assert header == "time,knee.phi"
+        data = read_results(folder / "results.csv")
+        assert np.allclose(data["time"], np.arange(51) * 0.01, rtol=0, atol=1e-12)
 
 
 def test_run_options_reach_the_run(tmp_path, capsys):
@@ -97,10 +107,11 @@ def test_run_options_reach_the_run(tmp_path, capsys):
     args += ["--output-interval", "0.0005"]
     code, _, err = run_cli(*args, capsys=capsys)
     assert code == 0, err
-    summary = json.loads((out / "summary.json").read_text())
+    folder = run_folders(out)[0]
+    summary = json.loads((folder / "summary.json").read_text())
     assert summary["algorithm"] == "jacobi" and summary["step"] == 0.0005
     assert summary["start_time"] == 2.0 and summary["steps"] == 200
-    data = read_results(out / "results.csv")
+    data = read_results(folder / "results.csv")
     assert data["time"][0] == 2.0 and list(data) == ["time", "knee.phi", "controller.alpha"]
     # the controller holds its output for 10 ms = 20 base steps
     changes = np.flatnonzero(np.diff(data["controller.alpha"]) != 0)
@@ -142,8 +153,9 @@ def test_swap_a_block_for_another_fmu(tmp_path, capsys, resolve):
         args = ["run", "fes_step", "--stop-time", "3", "--out", str(out), "--quiet", *extra]
         code, _, err = run_cli(*args, capsys=capsys)
         assert code == 0, err
-        runs[name] = read_results(out / "results.csv")
-    assert np.array_equal(runs["py"]["knee.phi"], runs["c"]["knee.phi"])
+        runs[name] = [read_results(f / "results.csv") for f in run_folders(out)]
+    for py, c in zip(runs["py"], runs["c"], strict=True):
+        assert np.array_equal(py["knee.phi"], c["knee.phi"])
     result = kneecosim.run("fes_step", stop_time=2.05, fmus={"knee": native}, progress=False)
     assert result.ok and result.scenario.components["knee"].fmu == str(native)
 
@@ -158,8 +170,9 @@ def test_fmu_messages_reach_the_user(tmp_path, capsys):
     assert "logged no message" not in err
     assert "controller logged" in err and said in err
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["failed_instance"] == "controller"
-    assert any(said in line for line in summary["fmu_log"])
+    failed = summary["cases"][0] if "cases" in summary else summary
+    assert failed["failed_instance"] == "controller"
+    assert any(said in line for line in failed["fmu_log"])
 
 
 def test_python_api(tmp_path, capsys):
@@ -168,18 +181,25 @@ def test_python_api(tmp_path, capsys):
     result = kneecosim.run("fes_step", stop_time=3, progress=False)
     assert result.ok and result.status == "ok"
     frame = result.to_pandas()
-    assert frame.shape == (3001, len(result.data)) and "knee.phi" in frame
-    assert set(result.metrics) == {m.name for m in result.scenario.metrics}
+    assert result.cases, "fes_step has [[cases]]"
+    width = len(next(iter(result.cases.values())).data) + 1  # + the case column
+    assert frame.shape == (3001 * len(result.cases), width) and "knee.phi" in frame
+    for name, case in result.cases.items():
+        assert set(case.metrics) == {m.name for m in case.scenario.metrics}
+        assert result.metrics[name] == case.metrics
     assert [c["label"] for c in result.criteria] == [
-        c.get("label") for c in result.summary["criteria"]
+        c["label"] for case in result.summary["cases"] for c in case["criteria"]
     ]
     fig = result.plot(tmp_path / "f.png")
     assert (tmp_path / "f.png").is_file() and fig.axes
+    single = kneecosim.run("fes_models", progress=False)
+    assert not single.cases and single.to_pandas().shape == (4001, len(single.data))
     changed = kneecosim.run(
         "fes_step", set={"knee.phi0": 1.2}, stop_time=0.01, output_variables=["knee.phi"],
         progress=False,
     )  # fmt: skip
-    assert changed.data["knee.phi"][0] == 1.2 and list(changed.data) == ["time", "knee.phi"]
+    for case in changed.cases.values():
+        assert case.data["knee.phi"][0] == 1.2 and list(case.data) == ["time", "knee.phi"]
     assert kneecosim.build(["Reference"])[0].name == "Reference.fmu"
     with pytest.raises(kneecosim.errors.UsageError):
         kneecosim.build(["NoSuchFMU"])

@@ -259,6 +259,28 @@ def test_unidentifiable_parameters_are_flagged(shipped_run):
             assert len(half["full_at_bounds"]) > 5  # the full 32-parameter set sits on bounds
 
 
+def test_figure_shows_posture_halves_delays_and_credit():
+    import matplotlib.pyplot as plt
+
+    from kneecosim.models.anthropometry import shank_foot_inertia
+    from kneecosim.models.parameters import KneeParams
+    from kneecosim.models.uci_analysis import analyse_half, prepare
+    from kneecosim.tools.emg_torque_plot import emg_torque_figure
+
+    seg = shank_foot_inertia(75.0, 1.75, "male")
+    knee = KneeParams(J=seg.J, tau_g=seg.tau_g, B=FES_HEALTHY.B, K=FES_HEALTHY.K)
+    prep = prepare(read_uci(shipped_recordings()["5Nsen"]), knee, POSTURES["sitting"])
+    halves = [analyse_half(prep, "first"), analyse_half(prep, "second")]
+    fig = emg_torque_figure(prep, halves)
+    texts = [t.get_text() for t in fig.findobj(plt.Text)]
+    plt.close(fig)
+    joined = " | ".join(" ".join(t.split()) for t in texts)  # wrapped labels rejoined
+    assert "posture sitting" in joined and "goniometer offset +27.4 deg" in joined
+    assert "1st half" in texts and "2nd half" in texts
+    assert "lead T = " in joined and "electromechanical delay d = " in joined
+    assert "O. Sanchez and J. Sotelo, CC BY 4.0" in joined
+
+
 def test_gait_recording_is_refused_with_one_line(tmp_path, capsys):
     code, out, err = _emg_torque([str(shipped_recordings()["5Nmar"])], capsys)
     assert code == 2
@@ -277,6 +299,17 @@ def test_constant_angle_and_malformed_recordings_exit_2(tmp_path, capsys):
     flat.write_text(_header() + "\n".join("\t".join(f"{v:g}" for v in r) for r in rows) + "\n")
     code, _, err = _emg_torque([str(flat), "--out-dir", str(tmp_path / "o")], capsys)
     assert code == 2 and "no movement" in err and err.count("\n") == 1
+    silent = _write(tmp_path / "silentsen.txt", n=8000)
+    lines = silent.read_text().split("\n")
+    head = lines.index("") + 1
+    for k in range(head, len(lines)):
+        if lines[k]:
+            cells = lines[k].split("\t")
+            cells[2] = "0"  # VM silent
+            lines[k] = "\t".join(cells)
+    silent.write_text("\n".join(lines))
+    code, _, err = _emg_torque([str(silent), "--out-dir", str(tmp_path / "o")], capsys)
+    assert code == 2 and "EMG channel(s) VM constant" in err and err.count("\n") == 1
     bad = _write(tmp_path / "badsen.txt", row="1\t2\t3")
     code, _, err = _emg_torque([str(bad), "--out-dir", str(tmp_path / "o")], capsys)
     assert code == 2 and "expected 5 tab-separated columns" in err and err.count("\n") == 1

@@ -39,7 +39,16 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
     check_build_dir(args.build_dir)
     known = known_fmus()
+    if args.native and args.fmi == "3":
+        raise UsageError("--native: the native twins are FMI 2.0 FMUs (no --fmi 3 build)")
     names = native_build_names(args.names) if args.native else (args.names or known)
+    if args.fmi == "3":  # every Python block: the native FMUs are FMI 2.0 only
+        from kneecosim.fmus.build import NATIVE_SOURCES
+
+        native = [n for n in args.names if n in NATIVE_SOURCES]
+        if native:
+            raise UsageError(f"{', '.join(native)}: native FMI 2.0 FMUs, no --fmi 3 build")
+        names = [n for n in names if n not in NATIVE_SOURCES]
     unknown = [n for n in names if n not in known]
     if unknown:
         raise UsageError(f"unknown FMU(s) {', '.join(unknown)} (known: {', '.join(known)})")
@@ -47,7 +56,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         for name in names:
             step(name)
             try:
-                print(build_all([name], args.build_dir, args.force)[0], flush=True)
+                print(build_all([name], args.build_dir, args.force, args.fmi)[0], flush=True)
             except NativeBuildError as exc:  # deliberate: the others still build
                 if len(names) == 1:
                     raise
@@ -61,6 +70,12 @@ def register_build(sub: Any) -> None:
     p.add_argument("--build-dir", type=Path, default=None, help="where to put the .fmu files")
     p.add_argument("--force", action="store_true", help="rebuild even if up to date")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--fmi",
+        choices=("2", "3"),
+        default="2",
+        help="FMI version: 2 (default) or 3 (FMI 3.0 co-simulation, into <build-dir>/fmi3/)",
+    )
     add_native_argument(p, "build")
     p.set_defaults(func=_cmd_build)
 

@@ -19,23 +19,28 @@ def _metrics(r: Results, run: str, case: str | None = None):
 
 
 def _aan_passive(r: Results) -> tuple[list[Row], list[Check]]:
-    m = _metrics(r, "aan_passive")
-    rows = [
-        Row(
-            "tracking, passive wearer",
-            "RMS error 0.7 deg",
-            f"{fmt(m('rms_error_deg'), 'deg')} (after the first 2 s)",
-            "bound (chosen): 1.0 deg",
-            "aan_passive.rms*",
-        ),
-        Row(
-            "orthosis torque, passive wearer",
-            "up to 32 N m",
-            f"up to {fmt(m('peak_tau_e'), 'N m')} (after the first 2 s)",
-            "same Table I knee; the paper's subject is a person, ours a model (gravity, "
-            "passive muscles), so no agreed bound",
-        ),
-    ]
+    rows = []
+    result = r.runs.get("aan_passive")
+    for c in result.cases if result else []:
+        m = _metrics(r, "aan_passive", c.name)
+        rows += [
+            Row(
+                f"tracking, passive wearer: {c.label} [{c.law}]",
+                "RMS error 0.7 deg",
+                f"{fmt(m('rms_error_deg'), 'deg')} (after the first 2 s)",
+                "criterion on the realistic case: 0.35-1.4 deg. The loop is stiff: a torque "
+                "error d moves e by about d / ((B + Kd) lambda0) = d / 880 rad, so 1 N m of "
+                "friction gives 0.07 deg; 0.7 deg needs about 10 N m of unmodelled torque",
+                f"aan_passive/{c.name}.rms*",
+            ),
+            Row(
+                f"orthosis torque, passive wearer: {c.label}",
+                "up to 32 N m",
+                f"up to {fmt(m('max_abs_tau_e'), 'N m')}",
+                "same Table I knee; the paper's subject is a person, ours a model (gravity, "
+                "passive muscles; realistic: the drive's friction too), so no agreed bound",
+            ),
+        ]
     return rows, []
 
 
@@ -192,6 +197,26 @@ def _aan_resist(r: Results) -> tuple[list[Row], list[Check]]:
             "aan_resist.lambda_after*",
         ),
     ]
+    resist = r.runs.get("aan_resist")
+    notes = {k.name: k.note for k in resist.scenario.cases} if resist else {}
+    for c in resist.cases if resist else []:  # what realism and the lambda hypothesis change
+        mm = c.metrics
+        rows.append(
+            Row(
+                f"case {c.label} [{c.law}]",
+                "errors up to 60 and 17 deg in the last two resistances; "
+                "lambda 50 / 13 / 160 / 100",
+                "max error "
+                + " / ".join(fmt(mm.get(f"max_error_deg_{i}"), "deg") for i in (1, 2, 3))
+                + "; min lambda "
+                + " / ".join(fmt(mm.get(f"min_lambda_{i}")) for i in (1, 2, 3))
+                + f"; lambda after the first {fmt(mm.get('lambda_after_1'))}",
+                notes.get(c.name)
+                or "realistic: encoder, friction, loop delay, EMG noise and gain drift; "
+                "ideal: exact states and command",
+                f"aan_resist/{c.name}.*",
+            )
+        )
     return rows, checks
 
 

@@ -7,7 +7,7 @@ import statistics
 
 import numpy as np
 
-from kneecosim.tools.report.checks import Check, Row, check, fmt, pct
+from kneecosim.tools.report.checks import Check, Row, check, fmt
 from kneecosim.tools.report.run import Results
 
 DEG = 180.0 / math.pi
@@ -84,17 +84,20 @@ def _fes_models(r: Results) -> tuple[list[Row], list[Check]]:
 
 def _fes_initial_offset(r: Results) -> tuple[list[Row], list[Check]]:
     rows = []
-    for case, label in (("step", "step set point"), ("continuous", "continuous set point")):
-        m = _metrics(r, "fes_initial_offset", case)
+    result = r.runs.get("fes_initial_offset")
+    for c in result.cases if result else []:
+        m = _metrics(r, "fes_initial_offset", c.name)
         rows.append(
             Row(
-                f"start at 80 deg, {label}",
-                "Fig. 12: the controller is robust to a 10 deg initial offset (no number)",
-                f"settling time (2 deg band, from 2 s) {fmt(m('settling_time'), 's')}, overshoot "
-                f"{fmt(m('overshoot_deg'), 'deg')}, final error {fmt(m('final_error_deg'), 'deg')}",
-                "compared: it reaches and holds 45 deg (a settling time of 0: never outside the "
-                "band)",
-                f"fes_initial_offset/{case}.*",
+                f"knee at 80 deg, set point at rest (90 deg): {c.label} [{c.law}]",
+                "Fig. 12: the controller tracks the desired position with a shift of 10 deg "
+                "from the rest position (no number; 2 s time axis)",
+                f"initial offset {fmt(m('initial_offset_deg'), 'deg')}, removed to within 2 deg "
+                f"after {fmt(m('offset_removal_time'), 's')}; after the 2 s set-point move: "
+                f"settling {fmt(m('settling_time'), 's')}, final error "
+                f"{fmt(m('final_error_deg'), 'deg')}",
+                "",
+                f"fes_initial_offset/{c.name}.*",
             )
         )
     return rows, []
@@ -102,7 +105,7 @@ def _fes_initial_offset(r: Results) -> tuple[list[Row], list[Check]]:
 
 def _fes_step(r: Results) -> tuple[list[Row], list[Check]]:
     mpc, pp = _metrics(r, "fes_step_mpc"), _metrics(r, "fes_step_pp")
-    sat_mpc, sat_pp = mpc("alpha_saturated_fraction"), pp("alpha_saturated_fraction")
+    sat_mpc, sat_pp = mpc("alpha_saturated_time"), pp("alpha_saturated_time")
     checks = []  # the cross-run checks are fes_step.toml's [[report.comparisons]]
     data = r.data("fes_step_mpc")
     solve = None
@@ -148,21 +151,29 @@ def _fes_step(r: Results) -> tuple[list[Row], list[Check]]:
             "input saturation",
             "PP presents an input saturation during the transient; MPC's "
             "input shows a tolerable overshoot",
-            f"alpha at 0 or 1 after the step: PP {fmt(pct(sat_pp), '%')}, MPC "
-            f"{fmt(pct(sat_mpc), '%')}; peak alpha PP {fmt(pp('peak_alpha'))}, MPC "
+            f"time with alpha at 0 or 1 (2.01-4 s): PP {fmt(sat_pp, 's')}, MPC "
+            f"{fmt(sat_mpc, 's')}; peak alpha PP {fmt(pp('peak_alpha'))}, MPC "
             f"{fmt(mpc('peak_alpha'))}",
-            "saturation = alpha at 0 or 1 (an overshoot of alpha "
-            "inside its bounds is not). Not marked for MPC: it reaches alpha = 0 while braking "
-            "as a planned, active constraint of its QP, where PP's law is clipped",
-            "fes_step.*saturates*",
+            "saturation = alpha at 0 or 1 (an overshoot of alpha inside its bounds is not). PP "
+            "saturates at alpha = 0: its command goes negative while braking. The contrast "
+            "depends on MPC's tuning: with v_scale = 100 rad/s3 MPC settles faster but also "
+            "coasts at alpha = 0 for 0.19 s (case mpc_fast of fes_step_variants)",
+            "fes_step.*saturat*",
         ),
-        Row("input bounds", "both keep alpha in [0, 1]", None, "", "fes_step_*.alpha_out_of_range"),
+        Row(
+            "input bounds",
+            "both keep alpha in [0, 1]",
+            "alpha is clipped to [0, 1] before output, so this holds by construction; what can "
+            "fail is MPC's command before the limit",
+            "",
+            "fes_step_*.alpha_command_out_of_range",
+        ),
         Row(
             "knee angle overshoot",
             "no number",
             f"MPC {fmt(mpc('overshoot_deg'), 'deg')}, PP {fmt(pp('overshoot_deg'), 'deg')}",
             "bound chosen for MPC: 3 deg",
-            "fes_step_mpc.overshoot*",
+            "fes_step_mpc/*.overshoot*",
         ),
         Row(
             "MPC optimisation time",
@@ -238,23 +249,24 @@ def _fes_disturbance(r: Results) -> tuple[list[Row], list[Check]]:
 
 def _fes_mismatch(r: Results) -> tuple[list[Row], list[Check]]:
     result = r.runs.get("fes_mismatch")
-    worst, worst_case = None, ""
+    notes = {c.name: c.note for c in result.scenario.cases} if result else {}
+    rows = []
     for c in result.cases if result else []:
-        v = c.metrics.get("final_error_deg") if c.status == "ok" else None
-        if v is not None and (worst is None or v > worst):
-            worst, worst_case = v, c.label
-    rows = [
-        Row(
-            "parameter uncertainty",
-            "Fig. 16: with mass, centre of gravity, inertia or "
-            "viscosity off, MPC + IOFL still stabilises the knee at 45 deg (amount of "
-            "mismatch not given)",
-            f"largest final error over the {len(result.cases) if result else 0} cases "
-            f"{fmt(worst, 'deg')} ({worst_case})",
-            "compared: each parameter 20 % off (Table 4's spread is 2-13 %)",
-            "fes_mismatch/*.final_error*",
+        rows.append(
+            Row(
+                f"{c.label} [{c.law or 'law not stated'}]",
+                "Fig. 16: with mass, centre of gravity, inertia or viscosity off, MPC + IOFL "
+                "still stabilises the knee at 45 deg (amount of mismatch not given)",
+                f"final error {fmt(c.metrics.get('final_error_deg'), 'deg')}, still moving "
+                f"{fmt(c.metrics.get('final_drift_deg'), 'deg')} over 7-10 s"
+                if c.status == "ok"
+                else "not measured",
+                notes.get(c.name)
+                or "each parameter 20 % off (Table 4's spread is 2-13 %); the paper's law has no "
+                "integral action, so a gravity mismatch leaves an offset",
+                f"fes_mismatch/{c.name}.*",
+            )
         )
-    ]
     return rows, []
 
 
