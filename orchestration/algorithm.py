@@ -76,7 +76,8 @@ class StepTiming:
         self.spent = {name: 0.0 for name in names}
         self.timeout = timeout
         self.index = {name: float(i) for i, name in enumerate(names)}
-        self.where = crash_guard.STEP_CELL  # read now: a supervised child shares a new one
+        # read now (a supervised child shares a new cell); a memoryview stores faster than ctypes
+        self.where = as_view(crash_guard.STEP_CELL)
 
 
 def _overran(name: str, t: float, dw: float, timeout: float) -> RunFailure:

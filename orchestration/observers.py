@@ -49,7 +49,10 @@ class Sampler(Observer):
         self.sample(t)
 
     def stepped(self, k: int, t: float) -> None:
-        self.sample(t)
+        row = self.row(t)
+        for sink in self.sinks:
+            sink(row)
+        self.last_time = t
 
     def final(self, t: float) -> None:
         """One more row at ``t`` (an FMU ended the run between output points), unless ``t``

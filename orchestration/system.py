@@ -166,6 +166,7 @@ class System:
             guard.start(lambda: self._hang_result(guard, wall0, timing.spent), on_hang)
             algorithm = self.initialise(timing=timing)
             guard.watch[1] = "master"
+            sampler.row = self._row  # built by initialise; called directly (the hot path)
             sampler.started(sc.start_time)
             terminated = self._advance(algorithm, observers, manipulators, n_steps, guard)
             if terminated is not None:
