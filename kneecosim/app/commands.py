@@ -149,7 +149,8 @@ def _print_outcome(summary: dict[str, Any], name: str, out: Path, debug: bool) -
         log = case.get("fmu_log") or []
         if case.get("status") not in ENDED_NORMALLY and log:
             who = case.get("failed_instance") or "the FMU"
-            print(f"  {who} logged (last {len(log)}):", file=sys.stderr)
+            prefix = f"[{case['case']}] " if "case" in case else ""
+            print(f"  {prefix}{who} logged (last {len(log)}):", file=sys.stderr)
             for message in log:
                 print(f"    {' '.join(str(message).split())}", file=sys.stderr)
         if debug and case.get("traceback"):  # a bug in the master stopped the run
