@@ -540,6 +540,6 @@ def _binary_sweep(folder: Path):
 
 
 def build_fmus(work: Path) -> dict[str, Path]:
-    from kneecosim.orchestration.cli import fmu_resolver
+    from kneecosim.app.resolve import fmu_resolver
 
     return {"crash": build_crash_fmu(work / "crash"), "knee": fmu_resolver()("KneeJoint")}
