@@ -28,6 +28,9 @@ class ReportRun(FileModel):
     name: PlainName = Field(description="unique over all scenarios; the run's folder")
     label: str = Field(description="legend label in overlaid figures")
     set: dict[VariableRef, Value] = Field(default_factory=dict, description="start values")
+    case: PlainName | None = Field(
+        None, description="run only this [[cases]] entry of the scenario (its set, then set)"
+    )
     criteria: list[str] | None = Field(
         None,
         description="the scenario's criteria (metric names) that hold for this run; default all",
@@ -91,6 +94,8 @@ class ReportSpec(FileModel):
         for i, run in enumerate(self.runs):
             if runs.count(run.name) > 1:
                 raise fail(f"report.runs[{i}].name: '{run.name}' is declared twice")
+            if run.case is not None and run.case not in [c.name for c in scenario.cases]:
+                raise fail(f"report.runs[{i}].case: no case '{run.case}' in the scenario")
             for key in run.set:
                 if key.split(".", 1)[0] not in scenario.components:
                     raise fail(f"report.runs[{i}].set: '{key}': no such component")

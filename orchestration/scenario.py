@@ -384,6 +384,28 @@ def apply_overrides(
     return new
 
 
+def base_case(scenario: Scenario, case: str | None, where: str) -> Scenario:
+    """The scenario with one of its ``[[cases]]`` applied and no cases left (a sweep's or a
+    report run's starting point); the scenario itself when ``case`` is None and it has none."""
+    names = [c.name for c in scenario.cases]
+    if case is None:
+        if names:
+            raise ScenarioError(
+                f"{where}: {scenario.where} has [[cases]] ({', '.join(names)}); name the one "
+                'to start from (case = "...")'
+            )
+        return scenario
+    if case not in names:
+        raise ScenarioError(
+            f"{where}: no case '{case}' in {scenario.where} (cases: {', '.join(names) or 'none'})"
+        )
+    chosen = scenario.cases[names.index(case)]
+    one = apply_overrides(scenario, chosen.set, where=f"case '{case}'")
+    new = one.model_copy(update={"cases": []})
+    new._run_name = scenario._run_name
+    return new
+
+
 def with_stop_time(scenario: Scenario, stop_time: float, where: str = "--stop-time") -> Scenario:
     """A new scenario ending at ``stop_time``, every time check made again."""
     if not math.isfinite(stop_time) or stop_time <= scenario.start_time:

@@ -67,7 +67,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from kneecosim.orchestration.scenario import Scenario, ScenarioError, apply_overrides, load_scenario
+from kneecosim.orchestration.scenario import (
+    Scenario,
+    ScenarioError,
+    apply_overrides,
+    base_case,
+    load_scenario,
+)
 from kneecosim.orchestration.sweep_cluster import dispatch, run_here
 from kneecosim.orchestration.sweep_figure import plot_sweep
 from kneecosim.orchestration.sweep_files import fmu_variables, prepare_fmus, write_manifest
@@ -171,11 +177,7 @@ def run_sweep(
     """
     spec = load_sweep(sweep_file)
     base = load_scenario(spec.base)
-    if base.cases:
-        raise ScenarioError(
-            f"{spec.path}: the base {spec.base.name} has [[cases]]; a sweep makes its own cases "
-            "(vary the cases' settings with a values parameter instead)"
-        )
+    base = base_case(base, spec.sweep.case, f"{spec.path}: sweep.case")
     timing = {
         key: value
         for key, value in (("stop_time", spec.stop_time), ("output_interval", spec.output_interval))

@@ -163,9 +163,14 @@ def run_case(task: CaseTask) -> dict[str, Any]:
 
 
 def _child_main(argv: list[str]) -> int:
+    """One case in a fresh interpreter; its only output is the summary.json it writes."""
     task = pickle.loads(Path(argv[0]).read_bytes())
     _execute(task, Path(argv[1]))
-    return 0
+    sys.stdout.flush()
+    sys.stderr.flush()
+    # The summary is written (atomically): end here, without the interpreter's finalisation,
+    # where an embedded FMU runtime freeing its objects can abort a finished run (signal 6).
+    os._exit(0)
 
 
 def fingerprint(base_text: str, scenario: Scenario, spec: SweepSpec) -> str:

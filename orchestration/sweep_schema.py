@@ -127,6 +127,9 @@ class SweepTable(FileModel):
     output_interval: Positive | None = None
     set: dict[VariableRef, Value] = Field(default_factory=dict, description="fixed overrides")
     isolation: Literal["worker", "process"] = "worker"
+    case: PlainName | None = Field(
+        None, description="with a base that has [[cases]]: the one case every run starts from"
+    )
 
 
 class SweepFigure(FileModel):

@@ -114,6 +114,17 @@ def test_registry_mistakes_are_refused_when_read(tmp_path, old, new, expect):
         load_registry(tmp_path)
 
 
+def test_a_report_run_may_name_one_case(tmp_path):
+    text = SCENARIO.format(kind="difference", bound=0.0)
+    text = text.replace('label = "slow one"\n', 'label = "slow one"\ncase = "heavy"\n')
+    text += '[[cases]]\nname = "heavy"\nset = { "a.J" = 3.0 }\n'
+    (tmp_path / "demo.toml").write_text(text)
+    assert load_registry(tmp_path).runs["slow"].case == "heavy"
+    (tmp_path / "demo.toml").write_text(text.replace('case = "heavy"', 'case = "light"'))
+    with pytest.raises(ScenarioError, match="report.runs.1..case: no case 'light'"):
+        load_registry(tmp_path)
+
+
 def test_the_shipped_scenarios_declare_every_experiment_in_order():
     registry = load_registry(scenarios_dir())
     assert [e.key for e in registry.experiments] == [

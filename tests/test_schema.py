@@ -394,3 +394,22 @@ def test_sweep_out_being_a_file_exits_2(tmp_path, capsys):
     taken.write_text("a file")
     assert main(["sweep", str(path), "--out", str(taken), "--workers", "0"]) == 2
     assert "--out" in capsys.readouterr().err and taken.read_text() == "a file"
+
+
+def test_a_sweep_or_report_run_starts_from_one_named_case(tmp_path, capsys):
+    from kneecosim.orchestration.scenario import base_case
+
+    text = KNEE + '[[cases]]\nname = "soft"\nset = { "knee.J" = 2.0 }\n[[cases]]\nname = "hard"\n'
+    sc = scenario_from_dict(__import__("tomllib").loads(text))
+    one = base_case(sc, "soft", "here")
+    assert one.cases == [] and one.components["knee"].parameters == {"J": 2.0}
+    assert sc.components["knee"].parameters == {}  # a new object: the scenario is unchanged
+    with pytest.raises(ScenarioError, match="no case 'nope'"):
+        base_case(sc, "nope", "here")
+    (tmp_path / "b.toml").write_text(text, encoding="utf-8")
+    path = tmp_path / "sw.toml"
+    path.write_text('[sweep]\nbase = "b.toml"\n', encoding="utf-8")
+    assert main(["sweep", str(path), "--out", str(tmp_path / "o"), "--workers", "0"]) == 2
+    assert 'has [[cases]] (soft, hard); name the one to start from (case = "...")' in (
+        capsys.readouterr().err
+    )

@@ -24,6 +24,7 @@ class RunSpec:
     label: str
     overrides: dict[str, Any]
     agreed: tuple[str, ...] | None  # the scenario criteria (metric names) for it; None: all
+    case: str | None = None  # run only this case of the scenario
 
 
 @dataclass(frozen=True)
@@ -79,7 +80,7 @@ class Registry:
 
 def _run_spec(run: ReportRun, path: Path) -> RunSpec:
     agreed = None if run.criteria is None else tuple(run.criteria)
-    return RunSpec(run.name, path, run.label, dict(run.set), agreed)
+    return RunSpec(run.name, path, run.label, dict(run.set), agreed, run.case)
 
 
 def load_registry(folder: Path) -> Registry:

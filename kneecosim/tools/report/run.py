@@ -96,11 +96,16 @@ class ReportContext:
 def execute_run(spec: RunSpec, ctx: ReportContext, out: Path, figure: bool) -> RunResult:
     """One ``run_scenario`` call; a failure is recorded, never raised."""
     from kneecosim.orchestration.runner import run_scenario
-    from kneecosim.orchestration.scenario import apply_overrides, load_scenario
+    from kneecosim.orchestration.scenario import apply_overrides, base_case, load_scenario
 
     folder = out / "runs" / spec.name
     t0 = time.perf_counter()
     scenario = load_scenario(spec.scenario)
+    case_label = None
+    if spec.case is not None:  # one case, run as a plain scenario into runs/<name>/
+        case_label = next(c.display for c in scenario.cases if c.name == spec.case)
+        case_law = next(c.law or "" for c in scenario.cases if c.name == spec.case)
+        scenario = base_case(scenario, spec.case, f"report run {spec.name}")
     error = None
     try:
         summary = run_scenario(scenario, folder, ctx.resolve, dict(spec.overrides), figure=figure)
@@ -126,6 +131,8 @@ def execute_run(spec: RunSpec, ctx: ReportContext, out: Path, figure: bool) -> R
                 folder=folder / case.name if case else folder,
             )
         )
+    if case_label is not None:
+        cases[0].label, cases[0].law = spec.label or case_label, case_law
     shown = apply_overrides(scenario, dict(spec.overrides))
     return RunResult(spec, shown, summary, wall, cases, error)
 
