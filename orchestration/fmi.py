@@ -8,36 +8,23 @@ and value buffers), which keeps the master's overhead per call small.
 from __future__ import annotations
 
 import ctypes
-import importlib
 import math
-import shutil
-import sys
 import weakref
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import fmpy
-from fmpy.model_description import ModelDescription, ScalarVariable
 
-from kneecosim.orchestration.safe_archive import check_archive, extract_archive
+from kneecosim.orchestration.fmu_file import (  # noqa: F401 - the FMI layer's names, in one place
+    INTEGER_TYPES,
+    REAL_TYPES,
+    AssumedFeedthrough,
+    FmuFile,
+    Variable,
+)
 
 FMI_OK, FMI_WARNING, FMI_DISCARD, FMI_ERROR, FMI_FATAL, FMI_PENDING = range(6)
 STATUS_NAMES = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
-
-REAL_TYPES = ("Real", "Float64", "Float32")
-INTEGER_TYPES = (
-    "Integer",
-    "Int8",
-    "UInt8",
-    "Int16",
-    "UInt16",
-    "Int32",
-    "UInt32",
-    "Int64",
-    "UInt64",
-)
-
 
 MAX_MESSAGES = 200  # logger messages kept per instance
 _FAULT_PREFIXES = ("[Discard]", "[Error]", "[Fatal]")
@@ -87,154 +74,15 @@ class FmiError(RuntimeError):
         )
 
 
-@dataclass(frozen=True)
-class Variable:
-    """What the master needs to know of one model variable."""
-
-    name: str
-    vr: int
-    kind: str  # "real" | "integer" | "boolean" | "string"
-    causality: str
-    variability: str
-    unit: str | None
-    start: Any
-    min: float | None
-    max: float | None
-    description: str | None
-    fmi_type: str = "Real"  # the type element: Real/Integer/... (FMI 2), Float64/Int32/... (FMI 3)
-    size: int = 1  # number of elements: 1 for a scalar, the product of the dimensions of an array
-    is_array: bool = False  # an FMI 3 array (recorded element-wise as name[1], name[2], ...)
-
-
-def _kind(var: ScalarVariable) -> str:
-    if var.type in REAL_TYPES:
-        return "real"
-    if var.type in INTEGER_TYPES or var.type == "Enumeration":
-        return "integer"
-    if var.type == "Boolean":
-        return "boolean"
-    if var.type == "String":
-        return "string"
-    return var.type.lower()
-
-
-def _to_float(value: Any) -> float | None:
-    try:
-        return None if value is None else float(value)
-    except (TypeError, ValueError):
+def _hold_gil_library(unzipdir: str, identifier: str) -> ctypes.PyDLL | None:
+    """For kneecosim's own Python FMUs (their loader holds ``resources/kneecosim_loader.txt``):
+    the FMU library through ``ctypes.PyDLL``, whose calls keep the GIL. The loader then takes
+    it back at no cost (PyGILState_Ensure in the thread that holds it) instead of the release
+    and re-acquire ctypes.CDLL makes around every call. None for any other FMU."""
+    if not Path(unzipdir, "resources", "kneecosim_loader.txt").is_file():
         return None
-
-
-def _array_size(var: ScalarVariable, by_vr: dict[int, ScalarVariable]) -> int:
-    """Number of elements of an FMI 3 array: the product of its dimensions, each a fixed
-    ``start`` or the start value of a structural parameter."""
-    size = 1
-    for dim in var.dimensions:
-        if dim.start is not None:
-            size *= int(dim.start)
-        else:
-            size *= int(by_vr[dim.valueReference].start)
-    return size
-
-
-def _variable(var: ScalarVariable, by_vr: dict[int, ScalarVariable]) -> Variable:
-    unit = var.declaredType.unit if var.unit is None and var.declaredType is not None else var.unit
-    dims = getattr(var, "dimensions", None)
-    return Variable(
-        name=var.name,
-        vr=var.valueReference,
-        kind=_kind(var),
-        causality=var.causality or "local",
-        variability=var.variability or "continuous",
-        unit=unit,
-        start=var.start,
-        min=_to_float(var.min),
-        max=_to_float(var.max),
-        description=var.description,
-        fmi_type=var.type,
-        size=_array_size(var, by_vr) if dims else 1,
-        is_array=bool(dims),
-    )
-
-
-class FmuFile:
-    """An FMU archive read once: its model description and an extracted copy to instantiate."""
-
-    def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        check_archive(self.path)  # bounded before fmpy inflates modelDescription.xml
-        self.description: ModelDescription = fmpy.read_model_description(str(self.path))
-        if str(self.description.fmiVersion).startswith("1."):
-            raise ValueError(
-                f"FMI {self.description.fmiVersion} is not supported (FMI 2.0 and 3.0 "
-                "co-simulation FMUs are)"
-            )
-        if self.description.coSimulation is None:
-            raise ValueError(f"{self.path}: the FMU does not support co-simulation")
-        self.fmi_version = self.description.fmiVersion
-        by_vr = {v.valueReference: v for v in self.description.modelVariables}
-        self.variables: dict[str, Variable] = {
-            v.name: _variable(v, by_vr) for v in self.description.modelVariables
-        }
-        self.dependencies: dict[str, list[str] | None] = {}
-        for unknown in self.description.outputs:
-            deps = unknown.dependencies
-            self.dependencies[unknown.variable.name] = (
-                None if deps is None else [d.name for d in deps]
-            )
-        self._unzipdir: str | None = None
-
-    @property
-    def model_identifier(self) -> str:
-        return self.description.coSimulation.modelIdentifier
-
-    def unzip(self) -> str:
-        if self._unzipdir is None:
-            self._unzipdir = str(extract_archive(self.path, prefix="kneecosim_fmu_"))
-        return self._unzipdir
-
-    def cleanup(self) -> None:
-        if self._unzipdir is not None:
-            shutil.rmtree(self._unzipdir, ignore_errors=True)
-            self._unzipdir = None
-
-    def feedthrough(self, output: str) -> list[str]:
-        """Inputs an output depends on directly. If the FMU does not say (no ``dependencies``
-        in ModelStructure), all its inputs, as an :class:`AssumedFeedthrough` list."""
-        deps = self.dependencies.get(output)
-        if deps is None:
-            return AssumedFeedthrough(
-                n for n, v in self.variables.items() if v.causality == "input"
-            )
-        return [d for d in deps if self.variables.get(d) and self.variables[d].causality == "input"]
-
-
-class AssumedFeedthrough(list):
-    """Feedthrough the FMU did not declare, assumed to be total (``declared`` is False)."""
-
-    declared = False
-
-
-_PYTHONFMU_KEEPALIVE: list[dict] = []
-
-
-def _balance_pythonfmu_refcount(unzipdir: str) -> None:
-    """Work around pythonfmu's loader, which drops one reference to its entry module's
-    ``__dict__`` per instantiation (a borrowed reference released). The second instance of the
-    same FMU in one process then crashes it. Importing the entry module here and holding one
-    extra reference to its ``__dict__`` per instance keeps the count balanced.
-    """
-    resources = Path(unzipdir, "resources")
-    marker = resources / "slavemodule.txt"
-    if not marker.exists():
-        return
-    name = marker.read_text().strip()
-    module = sys.modules.get(name)
-    if module is None:
-        if str(resources) not in sys.path:
-            sys.path.insert(0, str(resources))
-        module = importlib.import_module(name)
-    _PYTHONFMU_KEEPALIVE.append(module.__dict__)
+    library = Path(unzipdir, "binaries", "linux64", identifier + ".so")
+    return ctypes.PyDLL(str(library)) if library.is_file() else None
 
 
 #: Live slaves by instance name (weak), for routing messages of a shared logger.
@@ -251,7 +99,6 @@ class Slave:
         _SLAVES_BY_NAME[instance_name] = weakref.ref(self)
         self.worst_status = FMI_OK  # worst status an FMI call returned (decides how to free)
         unzipdir = fmu.unzip()
-        _balance_pythonfmu_refcount(unzipdir)
         kwargs = dict(
             guid=fmu.description.guid,
             unzipDirectory=unzipdir,
@@ -296,6 +143,14 @@ class Slave:
             self._get_real = fns["fmi2GetReal"]
             self._set_real = fns["fmi2SetReal"]
             self._do_step = fns["fmi2DoStep"]
+            fast = _hold_gil_library(unzipdir, fmu.model_identifier)
+            if fast is not None:  # the same functions of the same library, GIL kept
+                for name in ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep"):
+                    fn = getattr(fast, name)
+                    fn.argtypes, fn.restype = fns[name].argtypes, ctypes.c_int
+                self._get_real = fast.fmi2GetReal
+                self._set_real = fast.fmi2SetReal
+                self._do_step = fast.fmi2DoStep
         self._freed = False
 
     def _instantiate(self, **kwargs: Any) -> None:
@@ -313,8 +168,8 @@ class Slave:
             del self.messages[: MAX_MESSAGES // 2]
 
     def _fmi2_logger(self, component, instance, status, category, message) -> None:
-        # pythonfmu FMUs in one process share one logger (the last instance's callbacks): the
-        # message goes to the instance it names, so that a failure shows its own messages
+        # fmpy's logger proxy keeps only the newest instance's logger: the message goes to the
+        # instance it names, so that a failure shows its own messages
         name = instance.decode("utf-8", "replace") if isinstance(instance, bytes) else None
         target = self
         if name and name != self.name:
@@ -538,11 +393,23 @@ class Slave:
 
 
 class RealBuffer:
-    """Preallocated ctypes arrays for a fixed list of Real value references."""
+    """Preallocated ctypes arrays for a fixed list of Real value references.
 
-    __slots__ = ("vrs", "values", "n")
+    ``view`` is a memoryview of ``values`` (the same memory): reading, writing and summing it
+    from Python is several times faster than through the ctypes array.
+    """
+
+    __slots__ = ("vrs", "values", "n", "view")
 
     def __init__(self, vrs: list[int]) -> None:
         self.n = len(vrs)
         self.vrs = (ctypes.c_uint32 * self.n)(*vrs)
         self.values = (ctypes.c_double * self.n)()
+        self.view = as_view(self.values)
+
+
+def as_view(values: Any) -> Any:
+    """A memoryview of doubles on a ctypes double array; anything else (a list) as it is."""
+    if isinstance(values, ctypes.Array):
+        return memoryview(values).cast("B").cast("d")
+    return values

@@ -30,6 +30,9 @@ KIND_KEYS: dict[str, tuple[set[str], set[str]]] = {
     "total_variation": (set(), set()),
     "violations": ({"bound"}, {"lower", "upper"}),
     "saturated_fraction": ({"bound"}, {"lower", "upper"}),
+    "time_at_limit": ({"bound"}, {"lower", "upper"}),
+    "range": (set(), set()),
+    "ripple": ({"period"}, set()),
 }
 MetricKind = Literal[
     "settling_time",
@@ -46,9 +49,21 @@ MetricKind = Literal[
     "total_variation",
     "violations",
     "saturated_fraction",
+    "time_at_limit",
+    "range",
+    "ripple",
     "ratio",
 ]
-_OPTIONAL = ("reference", "target", "band", "lower", "upper", "numerator", "denominator")
+_OPTIONAL = (
+    "reference",
+    "target",
+    "band",
+    "lower",
+    "upper",
+    "numerator",
+    "denominator",
+    "period",
+)
 
 
 class Metric(FileModel):
@@ -67,6 +82,7 @@ class Metric(FileModel):
     upper: Real | None = Field(None, description="upper bound, scaled units")
     numerator: str | None = Field(None, description="ratio: an earlier metric's name")
     denominator: str | None = Field(None, description="ratio: an earlier metric's name")
+    period: Positive | None = Field(None, description="ripple: the period (s) it is measured at")
 
     @model_validator(mode="after")
     def _keys_of_kind(self) -> Metric:
@@ -88,12 +104,15 @@ class Metric(FileModel):
             raise fail(f"'{self.name}': kind {self.kind} needs a reference or a target")
         if "band" in required and self.band is None:
             raise fail(f"'{self.name}': kind {self.kind} needs band")
+        if "period" in required and self.period is None:
+            raise fail(f"'{self.name}': kind {self.kind} needs period")
         if "bound" in required and self.lower is None and self.upper is None:
             raise fail(f"'{self.name}': kind {self.kind} needs lower or upper")
         used = (
             allowed
             | ({"reference", "target"} if "ref" in required else set())
             | ({"band"} if "band" in required else set())
+            | ({"period"} if "period" in required else set())
         )
         unused = sorted(given - used)
         if unused:
@@ -117,6 +136,9 @@ class Criterion(FileModel):
     label: str | None = Field(None, description="what it checks, for a reader")
     source: str | None = Field(
         None, description="where the bound comes from: a paper section or docs/physics.md §N"
+    )
+    cases: list[str] | None = Field(
+        None, description="the [[cases]] it applies to (default: every case and a plain run)"
     )
 
     @model_validator(mode="after")

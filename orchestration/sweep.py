@@ -67,13 +67,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from kneecosim.orchestration.scenario import (
-    Scenario,
-    ScenarioError,
-    apply_overrides,
-    base_case,
-    load_scenario,
-)
+from kneecosim.orchestration.metrics import criteria_for_case
+from kneecosim.orchestration.scenario import Scenario, ScenarioError, apply_overrides, load_scenario
 from kneecosim.orchestration.sweep_cluster import dispatch, run_here
 from kneecosim.orchestration.sweep_figure import plot_sweep
 from kneecosim.orchestration.sweep_files import fmu_variables, prepare_fmus, write_manifest
@@ -177,7 +172,9 @@ def run_sweep(
     """
     spec = load_sweep(sweep_file)
     base = load_scenario(spec.base)
-    base = base_case(base, spec.sweep.case, f"{spec.path}: sweep.case")
+    # A sweep makes its own cases: it runs the base's components as written (the paper-law
+    # default), not the base's [[cases]], and only the criteria that are not case-specific.
+    base = base.model_copy(update={"cases": [], "criteria": criteria_for_case(base.criteria, None)})
     timing = {
         key: value
         for key, value in (("stop_time", spec.stop_time), ("output_interval", spec.output_interval))

@@ -1,0 +1,191 @@
+"""Issue 17: every FMU runs in any FMI host with nothing set up (fast versions of the counts).
+
+Built by the real build (FMI 2.0 and 3.0, kneecosim's own loader compiled with the system C
+compiler). Each cycle is a new process: the plain C hosts (``fmus/native/fmi2_host.c`` and
+``fmi3_host.c``) started with an EMPTY environment, ``fmpy.simulate_fmu``, and libcosim (FMI 2.0;
+libcosim has no FMI 3.0 import). Every second cycle unpacks into a folder named with spaces and
+non-ASCII letters. ``bench/bench_hosts.py`` runs the full 100 / 20 / 20 counts.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+
+from kneecosim.fmus.build import ADAPTERS, NATIVE_SOURCES, build_all, build_script_fmu
+from kneecosim.fmus.native_fmu import find_compiler
+from kneecosim.orchestration.doctor import run_in_c_host
+from kneecosim.orchestration.fmi import FmiError, FmuFile, Slave
+from kneecosim.tools.host_cycles import AWKWARD, run_cycles
+
+pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
+
+PYTHON_FMUS = sorted(n for n in ADAPTERS if n not in NATIVE_SOURCES)
+CYCLES = 3  # per FMU and host in the suite; bench/bench_hosts.py runs 100 / 20 / 20
+
+
+@pytest.fixture(scope="module")
+def build_dir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("fmus")
+
+
+@pytest.fixture(scope="module")
+def fmus(build_dir) -> dict[str, list[Path]]:
+    return {v: build_all(None, build_dir, fmi_version=v) for v in ("2", "3")}
+
+
+def pick(fmus: dict[str, list[Path]], version: str, name: str) -> Path:
+    return next(p for p in fmus[version] if p.stem == name)
+
+
+def _assert_all_ok(tallies) -> None:
+    bad = {k: t.failures for k, t in tallies.items() if t.ok != t.runs}
+    assert not bad, bad
+    assert all(t.runs == CYCLES for t in tallies.values())
+
+
+@pytest.mark.parametrize("version", ["2", "3"])
+def test_every_fmu_cycles_in_a_c_host_with_an_empty_environment(version, fmus, build_dir):
+    _assert_all_ok(run_cycles("c", fmus[version], CYCLES, build_dir))
+
+
+@pytest.mark.parametrize("version", ["2", "3"])
+def test_every_fmu_cycles_in_fmpy(version, fmus):
+    _assert_all_ok(run_cycles("fmpy", fmus[version], CYCLES))
+
+
+def test_every_fmi2_fmu_cycles_in_libcosim(fmus):
+    pytest.importorskip("libcosimpy")
+    _assert_all_ok(run_cycles("libcosim", fmus["2"], CYCLES))
+
+
+@pytest.mark.parametrize("version", ["2", "3"])
+def test_two_instances_in_one_c_host_process(version, fmus, build_dir, tmp_path):
+    fmu = pick(fmus, version, "KneeJoint")
+    sets = {"phi0": 0.4, "tau_disturbance": -12.0}
+    folder = tmp_path / AWKWARD
+    two = run_in_c_host(fmu, 0.2, 1e-3, sets, ["phi"], {}, build_dir, folder, instances=2)
+    one = run_in_c_host(fmu, 0.2, 1e-3, sets, ["phi"], {}, build_dir, folder)
+    assert two.returncode == one.returncode == 0, two.stderr + one.stderr
+    rows2 = np.array([[float(x) for x in r.split(",")] for r in two.stdout.split()])
+    rows1 = np.array([[float(x) for x in r.split(",")] for r in one.stdout.split()])
+    assert np.array_equal(rows2[:, 1], rows2[:, 2]) and np.array_equal(rows2[:, 1], rows1[:, 1])
+    assert rows1[-1, 1] > 0.4  # the flexion torque lifts the shank
+
+
+def test_each_instance_logs_to_its_own_logger(fmus):
+    """A refused step logs through the instance that refused it, not the newest one."""
+    fmu = FmuFile(pick(fmus, "2", "FesController"))
+    a, b = Slave(fmu, "first"), Slave(fmu, "second")  # b created last
+    try:
+        for s in (a, b):
+            s.setup(0.0, 1.0)
+            s.exit_initialization()
+        with pytest.raises(FmiError, match="differs from the control period") as refused:
+            a.do_step(0.0, 1e-3)  # FesController is stepped at Ts = 10 ms only
+        assert refused.value.status == 3  # an error, not a silent stop
+        assert any("first: doStep" in m for m in a.messages)
+        assert not any("differs" in m for m in b.messages)
+        b.do_step(0.0, 0.01)
+    finally:
+        a.free()
+        b.free()
+        fmu.cleanup()
+
+
+def test_fes_controller_declares_its_fixed_step(fmus):
+    for path in (pick(fmus, "2", "FesController"), pick(fmus, "3", "FesController")):
+        md = fmpy.read_model_description(str(path))
+        assert md.modelName == "FesController"
+        assert md.coSimulation.canHandleVariableCommunicationStepSize is False
+        ts = next(v for v in md.modelVariables if v.name == "Ts")
+        assert float(md.defaultExperiment.stepSize) == float(ts.start) == 0.01
+    with pytest.raises(Exception, match="failed with status 3"):  # fmpy at the wrong step
+        fmpy.simulate_fmu(str(pick(fmus, "2", "FesController")), output_interval=1e-3)
+
+
+@pytest.mark.parametrize("version", ["2", "3"])
+def test_wrong_guid_is_refused_with_a_reason(version, fmus, build_dir, tmp_path):
+    import subprocess
+
+    from kneecosim.orchestration.doctor import host_executable
+
+    fmu = pick(fmus, version, "KneeJoint")
+    md = fmpy.read_model_description(str(fmu))
+    fmpy.extract(str(fmu), str(tmp_path))
+    exe = host_executable(build_dir, version)
+    args = [str(exe), str(tmp_path), "KneeJoint", "{not-this-fmu}", "0.01", "0.001"]
+    result = subprocess.run(args, env={}, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 1
+    token = md.instantiationToken if version == "3" else md.guid
+    assert "instantiate refused: GUID/instantiationToken '{not-this-fmu}'" in result.stderr
+    assert token in result.stderr and "nstantiat" in result.stderr.splitlines()[-1]
+
+
+@pytest.mark.parametrize(
+    "env, expected",
+    [
+        ({"KNEECOSIM_LIBPYTHON": "/no/libpython3.so"}, "cannot load the Python library"),
+        ({"KNEECOSIM_PYTHONHOME": "/nonexistent"}, "set KNEECOSIM_PYTHONHOME"),
+    ],
+    ids=["missing Python", "mismatched home"],
+)
+def test_a_missing_python_is_one_clear_line(env, expected, fmus, build_dir):
+    fmu = pick(fmus, "2", "KneeJoint")
+    result = run_in_c_host(fmu, 0.01, 1e-3, None, None, env, build_dir)
+    assert result.returncode == 1  # no crash: instantiate returned NULL
+    logged = [line for line in result.stderr.splitlines() if line.startswith("[host1|3|")]
+    assert len(logged) == 1 and expected in logged[0] and "KNEECOSIM_" in logged[0]
+
+
+def test_a_missing_package_is_one_clear_line(tmp_path, build_dir):
+    block = tmp_path / "kneecosim_test_block.py"
+    block.write_text(
+        "from kneecosim.fmus.base import BlockAdapter, Var\n"
+        "class NeedsMissing(BlockAdapter):\n"
+        "    MODEL_DESCRIPTION = 'test block whose FMU imports a package that is not installed'\n"
+        "    VARIABLES = (Var('y', 'output', 0.0, '1', 'an output'),)\n"
+        "    def advance(self, t, h):\n"
+        "        self.y = t + h\n"
+    )
+    fmu = build_script_fmu(block, "NeedsMissing", tmp_path / "NeedsMissing.fmu")
+    broken = tmp_path / "broken.fmu"  # its entry module now needs a package that is missing
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(broken, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if item.filename == f"resources/{block.name}":
+                data = b"import kneecosim_no_such_package  # noqa: F401\n" + data
+            dst.writestr(item, data)
+    result = run_in_c_host(broken, 0.01, 1e-3, None, None, {}, build_dir)
+    assert result.returncode == 1
+    logged = [line for line in result.stderr.splitlines() if line.startswith("[host1|3|")]
+    assert len(logged) == 1, result.stderr
+    assert "No module named 'kneecosim_no_such_package'" in logged[0]
+    assert "KNEECOSIM_PYTHONPATH" in logged[0]
+
+
+def test_two_clean_builds_are_byte_identical(tmp_path):
+    for version in ("2", "3"):
+        names = PYTHON_FMUS[:2] + (["KneeJointC"] if version == "2" else [])
+        first = build_all(names, tmp_path / "a", force=True, fmi_version=version)
+        second = build_all(names, tmp_path / "b", force=True, fmi_version=version)
+        for x, y in zip(first, second, strict=True):
+            assert x.read_bytes() == y.read_bytes(), f"{x.name} differs between two builds"
+        guids = {fmpy.read_model_description(str(p)).guid for p in first}
+        assert len(guids) == len(first)  # one GUID per model description
+
+
+def test_the_guid_follows_the_model_description(tmp_path):
+    from kneecosim.fmus.python_fmu import derive_guid
+
+    fmu = build_all(["KneeJoint"], tmp_path, force=True)[0]
+    md = fmpy.read_model_description(str(fmu))
+    with zipfile.ZipFile(fmu) as zf:
+        xml = zf.read("modelDescription.xml")
+    blank = xml.replace(md.guid.encode(), b"00000000-0000-0000-0000-000000000000")
+    assert derive_guid(blank) == md.guid
+    assert derive_guid(blank.replace(b"Knee", b"Knea")) != md.guid
