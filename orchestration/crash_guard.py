@@ -15,9 +15,10 @@ the parent
   files live in one private folder: ``tempfile.tempdir``) and exits 1.
 
 SIGTERM and SIGHUP to the parent are passed on to the child, which stops as for Ctrl-C (see
-:class:`~kneecosim.orchestration.guard.RunGuard`); a child that does not stop within
-:data:`STOP_GRACE` seconds is killed and reported the same way. ``KNEECOSIM_CRASH_GUARD=0``
-runs the command in-process (no fork), as do platforms without ``os.fork``.
+:class:`~kneecosim.orchestration.guard.RunGuard`); a run that does not stop within
+:data:`STOP_GRACE` seconds (a step stuck in native code) is killed and reported the same way.
+``KNEECOSIM_CRASH_GUARD=0`` runs the command in-process (no fork), as do platforms without
+``os.fork``.
 """
 
 from __future__ import annotations
@@ -46,8 +47,9 @@ _PHASES = {
     IN_EVENT: "while an event set a variable",
     IN_LOADING: "while loading the FMUs",
 }
-#: Seconds a child gets to stop after SIGTERM / SIGHUP before it is killed.
-STOP_GRACE = 10.0
+#: Seconds a run gets to stop and write its summary after SIGINT / SIGTERM / SIGHUP before its
+#: process is killed (a step stuck in native code cannot see the request).
+STOP_GRACE = 30.0
 _SIGNAL_WHAT = {
     "SIGSEGV": "segmentation fault",
     "SIGABRT": "abort",
@@ -80,9 +82,15 @@ def _send(**message: Any) -> None:
 
 
 def announce_run(
-    scenario: Any, out_dir: Path | None, columns: list[str], instances: list[str]
+    scenario: Any,
+    out_dir: Path | None,
+    columns: list[str],
+    instances: list[str],
+    streamed: bool = True,
 ) -> None:
-    """Tell the parent a run starts writing into ``out_dir`` (no-op unless supervised)."""
+    """Tell the parent a run starts writing into ``out_dir`` (no-op unless supervised);
+    ``streamed``: its rows go to results.csv as they come (not with --format mat/parquet,
+    whose rows a crash loses)."""
     if out_dir is None:
         return
     STEP_CELL[0], STEP_CELL[1] = scenario.start_time, IN_INITIALISATION
@@ -95,6 +103,7 @@ def announce_run(
         start_time=scenario.start_time,
         stop_time=scenario.stop_time,
         step=scenario.step,
+        streamed=streamed,
     )
 
 
@@ -204,7 +213,8 @@ def _parent(pid: int, cell: Any, messages_r: int, relays: dict) -> int:
                     stream.write(data.decode("utf-8", "replace"))
                     stream.flush()
             sent = state["stop_sent"]
-            if sent and not killed and time.monotonic() - sent[0] > STOP_GRACE:
+            running = state["run"] is not None  # its summary not written yet
+            if sent and running and not killed and time.monotonic() - sent[0] > STOP_GRACE:
                 os.kill(pid, signal.SIGKILL)  # stuck in native code: it cannot stop itself
                 killed = True
         _, status = os.waitpid(pid, 0)
@@ -262,7 +272,7 @@ def _after_crash(status: int, cell: Any, state: dict[str, Any], killed: bool) ->
     else:
         message = f"{detail} at t={when:.6g} s, {place}"
     out = Path(run["run"])
-    rows = _whole_rows(out / "results.csv", run["columns"])
+    rows = _whole_rows(out / "results.csv", run["columns"]) if run.get("streamed", True) else 0
     summary = {
         "scenario": run["scenario"],
         "file": run["file"],
