@@ -191,6 +191,7 @@ def run(
     for case in sc.cases:  # as run_scenario: the case's set, then ``set``
         one = apply_overrides(sc, case.set, where=f"case '{case.name}'")
         one = apply_overrides(one, overrides).renamed(f"{sc.name}/{case.name}")
+        # the case's own criteria, as run_scenario chooses them (``cases = [...]`` in a criterion)
         one = one.model_copy(update={"criteria": criteria_for_case(one.criteria, case.name)})
         summary, data = run_single(one, None, resolve, progress=progress)
         summary.update(case=case.name, label=case.display)
