@@ -97,6 +97,8 @@ class FesControlLaw:
         self.gains = pole_placement_gains(pp.poles)
         #: the labelled extension (parameters.FES_OFFSET_FREE): False is [FES]'s law exactly
         self.offset_free = bool(offset_free)
+        if not bias_time_constant > 0.0:  # checked whether or not the extension is on
+            raise ValueError("time_constant must be > 0")
         if self.offset_free:
             observer = replace(observer, estimate_disturbance=True)
         self.observer = KneeMuscleEkf(c, observer) if self.use_observer else None

@@ -331,7 +331,10 @@ class ObserverParams:
     initial_std: tuple[float, float, float, float] = (200.0, 20.0, math.radians(1.0), 0.1)
     max_substep: float = 0.005  # s, RK4 substep of the prediction
     # Offset-free augmentation: a random-walk flexion acceleration bias (rad/s^2).
-    estimate_disturbance: bool = False  # extension (see FES_BIAS_TIME_CONSTANT); off = paper
+    # The observer is itself an extension ([FES] section 5 asks for estimated states but gives no
+    # observer); it carries the acceleration bias as its fifth state (the native twin implements
+    # this form only), so the observer mode is offset-free.
+    estimate_disturbance: bool = True
     disturbance_noise: float = 10.0  # (rad/s^2)^2 per s (tuned: Fig. 16 mismatch within 0.1 deg)
     disturbance_initial_std: float = 1.0  # rad/s^2
 

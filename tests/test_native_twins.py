@@ -442,10 +442,8 @@ FES_CASES = {
         1e-6,
     ),
     "pole placement": ({"mode": "pole_placement"}, 1e-9),
-    "pole placement, observer, no bias": (
-        {"mode": "pole_placement", "use_observer": True, "bias_time_constant": 0.0},
-        1e-9,
-    ),
+    "pole placement, observer": ({"mode": "pole_placement", "use_observer": True}, 1e-9),
+    "mpc, offset-free extension": ({"mode": "mpc", "offset_free": True}, 1e-6),
 }
 
 

@@ -615,9 +615,9 @@ static void block_setup(Instance *c) {
         mpc_build(c); /* ChainMpc.__init__ and reset: daqp.Model.setup */
     }
     x->gains = pole_placement_gains(poles);
-    /* bias_time_constant or None: the true-state mode's offset-free filter */
-    x->has_bias = btc != 0.0 && !x->use_observer;
-    if (x->has_bias && !(btc > 0.0)) twin_raise("ValueError", "time_constant must be > 0");
+    /* offset_free (an extension): the true-state mode's acceleration-bias filter */
+    x->has_bias = IV(offset_free) != 0 && !x->use_observer;
+    if (!(btc > 0.0)) twin_raise("ValueError", "time_constant must be > 0");
     x->bias.time_constant = btc;
     /* reset(phi0) */
     x->alpha = 0.0;
@@ -634,6 +634,7 @@ static void block_initial_outputs(Instance *c) { (void)c; }
 
 static void safe_command(Instance *c) {
     R(alpha) = 0.0;
+    R(alpha_command) = 0.0;
     R(pulse_width) = 0.0;
     R(v) = 0.0;
     R(solve_time) = 0.0;
@@ -646,7 +647,7 @@ static void block_advance(Instance *c, double t, double h) {
     double ref[4] = {R(phi_ref), R(dphi_ref), R(ddphi_ref), R(dddphi_ref)};
     double phi = R(phi), dphi = R(dphi), dt = 0.0, state[4], bias, lie[4], y2, lf3, v_lo, v_hi;
     double v, alpha, solve_time = 0.0;
-    int ok;
+    int ok, first;
     if (fabs(h - R(Ts)) > 1e-9 * py_max(1.0, R(Ts))) {
         char a[64], b[64];
         py_repr(h, a, sizeof a);
@@ -655,6 +656,7 @@ static void block_advance(Instance *c, double t, double h) {
                    "Ts = %s s; step the controller at Ts", a, b);
     }
     ok = isfinite(t) && valid(x, phi, dphi, R(Kc), R(Fc), ref);
+    first = !x->has_t_prev;
     if (isfinite(t)) {
         if (x->has_t_prev) dt = py_min(MAX_OBSERVER_DT, py_max(0.0, t - x->t_prev));
         x->has_t_prev = 1;
@@ -663,6 +665,7 @@ static void block_advance(Instance *c, double t, double h) {
     if (x->use_observer) {
         KneeMuscleEkf *o = &x->observer;
         int finite = 1;
+        if (first && ok) ekf_reset(o, phi, 0.0, 0.0, 0.0); /* the model starts from it */
         ekf_predict(o, &x->coeffs, dt, x->alpha);
         if (ok) ekf_correct(o, phi);
         for (int i = 0; i < 4; i++) finite = finite && isfinite(o->x[i]);
@@ -708,6 +711,7 @@ static void block_advance(Instance *c, double t, double h) {
         safe_command(c);
         return;
     }
+    R(alpha_command) = alpha; /* before the [0, 1] limit */
     alpha = py_min(1.0, py_max(0.0, alpha));
     x->alpha = alpha;
     R(alpha) = alpha;
