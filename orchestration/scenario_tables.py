@@ -150,7 +150,9 @@ class Panel(FileModel):
         None, description="[low, high]"
     )
     title: str | None = None
-    legend: str | None = Field(None, description="matplotlib legend location")
+    legend: Literal["right", "below", "none"] | None = Field(
+        None, description="legend beside the panel (right, the default), below it, or none"
+    )
 
     @model_validator(mode="after")
     def _one_per_signal(self) -> Panel:

@@ -227,3 +227,14 @@ def test_mat_file_loads_in_gnu_octave_with_struct_per_instance(runs):
     assert int(n) == len(csv["time"])
     assert float(phi) == csv["knee.phi"][-1] and float(alpha) == csv["controller.alpha"][-1]
     assert fields.split(",")[:2] == ["time", "knee"]
+
+
+def test_a_legend_placed_on_the_data_is_refused_before_the_run(tmp_path):
+    text = SCENARIO.read_text()
+    assert 'ylabel = "knee angle (deg)"' in text
+    bad = tmp_path / "bad.toml"
+    ylabel = 'ylabel = "knee angle (deg)"'
+    bad.write_text(text.replace(ylabel, ylabel + '\nlegend = "upper right"', 1))
+    code, err = run_cli("run", str(bad), "--out", str(tmp_path / "out"), "--quiet")
+    assert code == 2 and "legend" in err and err.count("\n") == 1
+    assert not list((tmp_path / "out").rglob("results.csv"))  # nothing ran
