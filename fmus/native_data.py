@@ -146,8 +146,6 @@ def fes_controller_data() -> str:
     from kneecosim.models.parameters import DEFAULT_FES_SAFETY, DEFAULT_MPC, DEFAULT_OBSERVER
 
     o, lim, m = DEFAULT_OBSERVER, DEFAULT_FES_SAFETY, DEFAULT_MPC
-    if not o.estimate_disturbance:
-        raise ValueError("the native FesController implements the bias-augmented observer only")
     values = {
         "OBSERVER_MEASUREMENT_NOISE": o.measurement_noise,
         "OBSERVER_MAX_SUBSTEP": o.max_substep,
@@ -173,6 +171,7 @@ def fes_controller_data() -> str:
     lines += [
         f"#define OBSERVER_PROCESS_NOISE {c_array(o.process_noise)}",
         f"#define OBSERVER_INITIAL_STD {c_array(o.initial_std)}",
+        f"#define OBSERVER_ESTIMATE_DISTURBANCE {int(o.estimate_disturbance)}",
         f"#define SENSE_ACTIVE {mpc._ACTIVE}",
         f"#define SENSE_LOWER {mpc._LOWER}",
     ]

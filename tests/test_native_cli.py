@@ -46,9 +46,14 @@ def test_run_native_gives_the_python_result(build_dir, tmp_path, capsys):
     assert main(["run", *common, "--native", "--out", str(tmp_path / "c")]) == 0
     err = capsys.readouterr().err
     assert "native: " in err and "knee -> KneeJointC" in err and "muscle -> DemarQuadricepsC" in err
-    py = column(tmp_path / "py" / "results.csv", "knee.phi")
-    c = column(tmp_path / "c" / "results.csv", "knee.phi")
-    assert len(py) == len(c) > 100 and np.max(np.abs(py - c)) <= 1e-6
+    py_files = sorted((tmp_path / "py").glob("**/results.csv"))  # one per case
+    c_files = sorted((tmp_path / "c").glob("**/results.csv"))
+    assert py_files and [f.relative_to(tmp_path / "py") for f in py_files] == [
+        f.relative_to(tmp_path / "c") for f in c_files
+    ]
+    for py_file, c_file in zip(py_files, c_files):
+        py, c = column(py_file, "knee.phi"), column(c_file, "knee.phi")
+        assert len(py) == len(c) > 100 and np.max(np.abs(py - c)) <= 1e-6
 
 
 def test_export_ssp_native_packages_the_twins(build_dir, tmp_path):

@@ -12,6 +12,7 @@ import pytest
 from kneecosim.app.native import native_scenario
 from kneecosim.fmus.build import PACKAGE_ROOT, build_fmu
 from kneecosim.fmus.native_fmu import find_compiler
+from kneecosim.fmus.native_twins import native_swaps
 from kneecosim.orchestration.runner import run_single
 from kneecosim.orchestration.scenario import load_scenario
 
@@ -30,8 +31,9 @@ def test_native_run_matches_the_python_run(build_dir, name):
     scenario = load_scenario(PACKAGE_ROOT / "scenarios" / f"{name}.toml")
     native, swapped = native_scenario(scenario)
     assert "knee" in swapped  # the plant at least; every block with a twin
-    for comp in native.components.values():
-        assert comp.fmu.endswith("C") or comp.fmu == "FesController"
+    twins = set(native_swaps())
+    for instance, comp in scenario.components.items():  # every block that has a twin is swapped
+        assert (instance in swapped) == (comp.fmu in twins)
 
     def resolve(fmu: str) -> Path:
         return build_fmu(fmu, build_dir)

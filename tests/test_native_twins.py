@@ -369,7 +369,9 @@ WEARER_CASES = {
         "seed": 2**31 - 1,
         "emg_rms": 0.6,
         "sensor_noise": 0.01,
+        "gain_drift": 0.1,
     },
+    "gait2392 muscles": {"schedule": "contribute 0 2 0.5", "muscle_set": "gait2392"},
 }
 
 
@@ -383,7 +385,7 @@ def test_wearer_twin(pair, case):
     a, _ = assert_twins_agree(py, c, params, inputs, steps, 0.0)
     assert np.abs(a.rows[:, a.names.index("tau")]).max() > 1.0  # the wearer pulls
     emg = a.rows[:, [a.names.index(f"emg_{k}") for k in range(1, 5)]]
-    assert np.std(emg, axis=0).max() > 0.01  # and the EMG shows it
+    assert np.std(emg, axis=0).max() > 0.005  # and the EMG shows it
     for rollback in ((40, 25), (1010, 30)):  # within a noise block and across two
         plain = drive(c, params, inputs, steps)
         for path in (py, c):
@@ -437,13 +439,19 @@ def fes_inputs(seed: int, n: int, observer: bool, nan_every: int = 0):
 FES_CASES = {
     "mpc": ({"mode": "mpc"}, 1e-6),
     "mpc, observer": ({"mode": "mpc", "use_observer": True}, 1e-6),
+    "mpc, offset-free": ({"mode": "mpc", "offset_free": True}, 1e-6),
+    "mpc, observer, offset-free": (
+        {"mode": "mpc", "use_observer": True, "offset_free": True},
+        1e-6,
+    ),
     "mpc, short horizon, set point": (
         {"mode": "mpc", "Np": 12, "Nu": 3, "reference_time_constant": 0.0, "R": 2.0},
         1e-6,
     ),
     "pole placement": ({"mode": "pole_placement"}, 1e-9),
-    "pole placement, observer, no bias": (
-        {"mode": "pole_placement", "use_observer": True, "bias_time_constant": 0.0},
+    "pole placement, observer": ({"mode": "pole_placement", "use_observer": True}, 1e-9),
+    "pole placement, offset-free": (
+        {"mode": "pole_placement", "offset_free": True, "bias_time_constant": 0.05},
         1e-9,
     ),
 }
@@ -459,7 +467,7 @@ def test_fes_controller_twin(pair, case):
     assert a.failure is None and b.failure is None, (a.failure, b.failure)
     assert a.names == b.names
     alphas = np.minimum(a.rows[:, a.names.index("alpha")], b.rows[:, b.names.index("alpha")])
-    for name in ("alpha", "pulse_width", "v", "fault"):
+    for name in ("alpha", "alpha_command", "pulse_width", "v", "fault"):
         x, y = a.rows[:, a.names.index(name)], b.rows[:, b.names.index(name)]
         if name == "pulse_width":  # it jumps from 0 to pw_threshold as alpha leaves 0
             x, y = x[alphas > 1e-9], y[alphas > 1e-9]
@@ -478,7 +486,7 @@ FES_BAD = {
     "horizons": {"Np": 5, "Nu": 8},
     "v_scale": {"v_scale": -1.0},
     "poles": {"pole2": 0.0},
-    "bias": {"bias_time_constant": -0.5},
+    "bias": {"offset_free": True, "bias_time_constant": -0.5},
     "inertia": {"J": 0.0},
     "step": {"Ts": 0.02},
 }

@@ -27,7 +27,7 @@
 #define MAX_NU 500
 #define MAX_M (MAX_NU + 1 + 2 * MAX_NP)
 #define DEG (180.0 / PY_PI) /* models.mpc._DEG */
-#define N_OBS 5            /* [Kc, Fc, phi, phi', d]: estimate_disturbance */
+#define N_OBS 5            /* at most [Kc, Fc, phi, phi', d] (d: estimate_disturbance) */
 
 /* models.iofl.SimplifiedCoefficients */
 typedef struct {
@@ -172,22 +172,21 @@ static double pole_placement_v(double e, double de, double dde, double yd3,
 static const double OBS_PROCESS_NOISE[4] = OBSERVER_PROCESS_NOISE;
 static const double OBS_INITIAL_STD[4] = OBSERVER_INITIAL_STD;
 
-/* KneeMuscleEkf.reset */
+/* KneeMuscleEkf.reset (o->n: 5 with the bias state, else 4; rows and columns past n stay 0) */
 static void ekf_reset(KneeMuscleEkf *o, double phi0, double dphi0, double Kc0, double Fc0) {
-    double p0[N_OBS];
-    o->n = N_OBS;
+    double p0[N_OBS] = {0.0, 0.0, 0.0, 0.0, 0.0};
     o->x[0] = Kc0;
     o->x[1] = Fc0;
     o->x[2] = phi0;
     o->x[3] = dphi0;
     o->x[4] = 0.0;
     for (int i = 0; i < 4; i++) p0[i] = OBS_INITIAL_STD[i];
-    p0[4] = OBSERVER_DISTURBANCE_INITIAL_STD;
+    if (o->n == 5) p0[4] = OBSERVER_DISTURBANCE_INITIAL_STD;
     for (int i = 0; i < N_OBS; i++)
         for (int j = 0; j < N_OBS; j++) o->P[i][j] = i == j ? p0[i] * p0[i] : 0.0;
 }
 
-/* KneeMuscleEkf._rhs: eq. (8) with the bias d on x4' */
+/* KneeMuscleEkf._rhs: eq. (8) with the bias d on x4' (x[4] = 0 without the bias state) */
 static void ekf_rhs(const SimplifiedCoefficients *c, const double x[N_OBS], double u,
                     double out[N_OBS]) {
     double x1 = x[0], x2 = x[1], x3 = x[2], x4 = x[3];
@@ -200,8 +199,8 @@ static void ekf_rhs(const SimplifiedCoefficients *c, const double x[N_OBS], doub
 }
 
 /* KneeMuscleEkf.jacobian */
-static void ekf_jacobian(const SimplifiedCoefficients *c, const double x[N_OBS], double u,
-                         double A[N_OBS][N_OBS]) {
+static void ekf_jacobian(const SimplifiedCoefficients *c, int n, const double x[N_OBS],
+                         double u, double A[N_OBS][N_OBS]) {
     double x1 = x[0], x2 = x[1], x3 = x[2], x4 = x[3];
     double dF = coeff_force_length_slope(c, x3) * u;
     memset(A, 0, sizeof(double) * N_OBS * N_OBS);
@@ -216,15 +215,17 @@ static void ekf_jacobian(const SimplifiedCoefficients *c, const double x[N_OBS],
     A[3][1] = c->a6;
     A[3][2] = c->a9 - c->a7 * py_sin(x3);
     A[3][3] = c->a8;
-    A[3][4] = 1.0;
+    if (n == 5) A[3][4] = 1.0;
 }
 
-static void matmul5(double a[N_OBS][N_OBS], double b[N_OBS][N_OBS], double out[N_OBS][N_OBS]) {
-    double r[N_OBS][N_OBS];
-    for (int i = 0; i < N_OBS; i++)
-        for (int j = 0; j < N_OBS; j++) {
+/* out = a @ b over the first n rows and columns */
+static void matmul(int n, double a[N_OBS][N_OBS], double b[N_OBS][N_OBS],
+                   double out[N_OBS][N_OBS]) {
+    double r[N_OBS][N_OBS] = {{0.0}};
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) {
             double s = 0.0;
-            for (int k = 0; k < N_OBS; k++) s += a[i][k] * b[k][j];
+            for (int k = 0; k < n; k++) s += a[i][k] * b[k][j];
             r[i][j] = s;
         }
     memcpy(out, r, sizeof r);
@@ -235,42 +236,42 @@ static void ekf_predict(KneeMuscleEkf *o, const SimplifiedCoefficients *c, doubl
                         double alpha) {
     double A[N_OBS][N_OBS], Phi[N_OBS][N_OBS], T[N_OBS][N_OBS], PT[N_OBS][N_OBS];
     double x[N_OBS], k1[N_OBS], k2[N_OBS], k3[N_OBS], k4[N_OBS], y[N_OBS], steps, h;
-    static const double Qc_extra = OBSERVER_DISTURBANCE_NOISE;
+    int n = o->n;
     if (!(dt > 0.0)) return;
-    ekf_jacobian(c, o->x, alpha, A);
+    ekf_jacobian(c, n, o->x, alpha, A);
     for (int i = 0; i < N_OBS; i++)
         for (int j = 0; j < N_OBS; j++) A[i][j] *= dt;
     /* Phi = I + A (I + A (I/2 + A/6)) */
     for (int i = 0; i < N_OBS; i++)
         for (int j = 0; j < N_OBS; j++) T[i][j] = (i == j ? 1.0 / 2.0 : 0.0) + A[i][j] / 6.0;
-    matmul5(A, T, T);
-    for (int i = 0; i < N_OBS; i++) T[i][i] += 1.0;
-    matmul5(A, T, Phi);
-    for (int i = 0; i < N_OBS; i++) Phi[i][i] += 1.0;
+    matmul(n, A, T, T);
+    for (int i = 0; i < n; i++) T[i][i] += 1.0;
+    matmul(n, A, T, Phi);
+    for (int i = 0; i < n; i++) Phi[i][i] += 1.0;
     steps = py_ceil(dt / OBSERVER_MAX_SUBSTEP - 1e-9);
     if (steps < 1.0) steps = 1.0;
     h = dt / steps;
     memcpy(x, o->x, sizeof x);
     for (double s = 0.0; s < steps; s += 1.0) {
         ekf_rhs(c, x, alpha, k1);
-        for (int i = 0; i < N_OBS; i++) y[i] = x[i] + 0.5 * h * k1[i];
+        for (int i = 0; i < n; i++) y[i] = x[i] + 0.5 * h * k1[i];
         ekf_rhs(c, y, alpha, k2);
-        for (int i = 0; i < N_OBS; i++) y[i] = x[i] + 0.5 * h * k2[i];
+        for (int i = 0; i < n; i++) y[i] = x[i] + 0.5 * h * k2[i];
         ekf_rhs(c, y, alpha, k3);
-        for (int i = 0; i < N_OBS; i++) y[i] = x[i] + h * k3[i];
+        for (int i = 0; i < n; i++) y[i] = x[i] + h * k3[i];
         ekf_rhs(c, y, alpha, k4);
-        for (int i = 0; i < N_OBS; i++)
+        for (int i = 0; i < n; i++)
             x[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
     }
     memcpy(o->x, x, sizeof x);
     /* P = Phi P Phi' + Qc dt */
-    matmul5(Phi, o->P, T);
+    matmul(n, Phi, o->P, T);
     for (int i = 0; i < N_OBS; i++)
         for (int j = 0; j < N_OBS; j++) PT[i][j] = Phi[j][i];
-    matmul5(T, PT, T);
-    for (int i = 0; i < N_OBS; i++)
-        for (int j = 0; j < N_OBS; j++) {
-            double q = i != j ? 0.0 : (i < 4 ? OBS_PROCESS_NOISE[i] : Qc_extra);
+    matmul(n, T, PT, T);
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) {
+            double q = i != j ? 0.0 : (i < 4 ? OBS_PROCESS_NOISE[i] : OBSERVER_DISTURBANCE_NOISE);
             o->P[i][j] = T[i][j] + q * dt;
         }
 }
@@ -278,13 +279,14 @@ static void ekf_predict(KneeMuscleEkf *o, const SimplifiedCoefficients *c, doubl
 /* KneeMuscleEkf.correct: Kalman update with the measured angle (H = [0, 0, 1, 0, 0]) */
 static void ekf_correct(KneeMuscleEkf *o, double phi_measured) {
     double s = o->P[2][2] + OBSERVER_MEASUREMENT_NOISE, K[N_OBS], P[N_OBS][N_OBS], innov;
-    for (int i = 0; i < N_OBS; i++) K[i] = o->P[i][2] / s;
+    int n = o->n;
+    for (int i = 0; i < n; i++) K[i] = o->P[i][2] / s;
     innov = phi_measured - o->x[2];
-    for (int i = 0; i < N_OBS; i++) o->x[i] = o->x[i] + K[i] * innov;
-    for (int i = 0; i < N_OBS; i++)
-        for (int j = 0; j < N_OBS; j++) P[i][j] = o->P[i][j] - K[i] * o->P[2][j];
-    for (int i = 0; i < N_OBS; i++)
-        for (int j = 0; j < N_OBS; j++) o->P[i][j] = 0.5 * (P[i][j] + P[j][i]);
+    for (int i = 0; i < n; i++) o->x[i] = o->x[i] + K[i] * innov;
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) P[i][j] = o->P[i][j] - K[i] * o->P[2][j];
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) o->P[i][j] = 0.5 * (P[i][j] + P[j][i]);
 }
 
 /* AccelerationBiasEstimator.update: the flexion acceleration bias from the measured phi' */
@@ -582,6 +584,7 @@ static void block_setup(Instance *c) {
     StimulationParams stim = {0.0, 0.0, R(pw_max), R(pw_threshold), R(pw_half), R(pw_slope)};
     double poles[3] = {R(pole1), R(pole2), R(pole3)};
     double btc = R(bias_time_constant);
+    int offset_free = IV(offset_free) != 0; /* the labelled extension; 0 is [FES]'s law */
     if (strcmp(SV(mode), "mpc") == 0)
         x->mpc_mode = 1;
     else if (strcmp(SV(mode), "pole_placement") == 0)
@@ -615,8 +618,9 @@ static void block_setup(Instance *c) {
         mpc_build(c); /* ChainMpc.__init__ and reset: daqp.Model.setup */
     }
     x->gains = pole_placement_gains(poles);
-    /* bias_time_constant or None: the true-state mode's offset-free filter */
-    x->has_bias = btc != 0.0 && !x->use_observer;
+    /* offset_free: the observer estimates the bias as a state, the true-state mode filters it */
+    x->observer.n = (offset_free || OBSERVER_ESTIMATE_DISTURBANCE) ? 5 : 4;
+    x->has_bias = offset_free && !x->use_observer;
     if (x->has_bias && !(btc > 0.0)) twin_raise("ValueError", "time_constant must be > 0");
     x->bias.time_constant = btc;
     /* reset(phi0) */
@@ -634,6 +638,7 @@ static void block_initial_outputs(Instance *c) { (void)c; }
 
 static void safe_command(Instance *c) {
     R(alpha) = 0.0;
+    R(alpha_command) = 0.0;
     R(pulse_width) = 0.0;
     R(v) = 0.0;
     R(solve_time) = 0.0;
@@ -645,8 +650,8 @@ static void block_advance(Instance *c, double t, double h) {
     Internal *x = &c->s.x;
     double ref[4] = {R(phi_ref), R(dphi_ref), R(ddphi_ref), R(dddphi_ref)};
     double phi = R(phi), dphi = R(dphi), dt = 0.0, state[4], bias, lie[4], y2, lf3, v_lo, v_hi;
-    double v, alpha, solve_time = 0.0;
-    int ok;
+    double v, alpha, command, solve_time = 0.0;
+    int ok, first;
     if (fabs(h - R(Ts)) > 1e-9 * py_max(1.0, R(Ts))) {
         char a[64], b[64];
         py_repr(h, a, sizeof a);
@@ -655,6 +660,7 @@ static void block_advance(Instance *c, double t, double h) {
                    "Ts = %s s; step the controller at Ts", a, b);
     }
     ok = isfinite(t) && valid(x, phi, dphi, R(Kc), R(Fc), ref);
+    first = !x->has_t_prev;
     if (isfinite(t)) {
         if (x->has_t_prev) dt = py_min(MAX_OBSERVER_DT, py_max(0.0, t - x->t_prev));
         x->has_t_prev = 1;
@@ -663,12 +669,13 @@ static void block_advance(Instance *c, double t, double h) {
     if (x->use_observer) {
         KneeMuscleEkf *o = &x->observer;
         int finite = 1;
+        if (first && ok) ekf_reset(o, phi, 0.0, 0.0, 0.0); /* starts from its first measurement */
         ekf_predict(o, &x->coeffs, dt, x->alpha);
         if (ok) ekf_correct(o, phi);
         for (int i = 0; i < 4; i++) finite = finite && isfinite(o->x[i]);
         if (!finite) ekf_reset(o, ok ? phi : PY_PI / 2.0, 0.0, 0.0, 0.0);
         for (int i = 0; i < 4; i++) state[i] = o->x[i];
-        bias = o->x[4];
+        bias = o->n == 5 ? o->x[4] : 0.0;
     } else {
         state[0] = R(Kc);
         state[1] = R(Fc);
@@ -702,13 +709,14 @@ static void block_advance(Instance *c, double t, double h) {
         v = pole_placement_v(state[2] - ref[0], state[3] - ref[1], y2 - ref[2], ref[3],
                              &x->gains);
     }
-    alpha = isfinite(v) ? py_div(v - lf3, lie[3]) : 0.0;
-    if (!isfinite(alpha)) {
+    command = isfinite(v) ? py_div(v - lf3, lie[3]) : 0.0;
+    if (!isfinite(command)) {
         x->alpha = 0.0;
         safe_command(c);
         return;
     }
-    alpha = py_min(1.0, py_max(0.0, alpha));
+    alpha = py_min(1.0, py_max(0.0, command));
+    R(alpha_command) = command;
     x->alpha = alpha;
     R(alpha) = alpha;
     R(pulse_width) = pulse_width_for(alpha, &x->stim);

@@ -25,6 +25,7 @@ typedef struct {
     double prev_abs_delta, d_abs_delta;
     int primed;
     long fault_count;
+    double last_command; /* tau_e before the motor limit (0 after a fault) */
 } AanController;
 
 typedef struct {
@@ -51,6 +52,7 @@ static void aan_init(AanController *law, const KneeParams *knee, const AanGains 
     law->d_abs_delta = 0.0;
     law->primed = 0;
     law->fault_count = 0;
+    law->last_command = 0.0;
 }
 
 typedef struct {
@@ -61,6 +63,7 @@ typedef struct {
 /* AanController._fault */
 static AanOutput aan_fault(AanController *law) {
     AanOutput out = {0.0, law->gains.lambda0, 0.0, 1};
+    law->last_command = 0.0;
     law->primed = 0;
     law->d_abs_delta = 0.0;
     law->fault_count += 1;
@@ -106,6 +109,7 @@ static AanOutput aan_update(AanController *law, double dt, double phi, double dp
     tau_e = k->J * (ddtheta_d - d_lam_e) + k->B * (dtheta_d - lam * e) +
             potential_gradient_theta(k, theta) - g->Kd * s - tau_h; /* eq. (10) */
     if (!(isfinite(tau_e) && isfinite(lam) && isfinite(s))) return aan_fault(law);
+    law->last_command = tau_e; /* before the motor limit: what a criterion can check */
     tau_e = py_min(py_max(tau_e, -law->tau_max), law->tau_max);
     out.tau_e = tau_e;
     out.lam = lam;
@@ -131,6 +135,7 @@ static void block_advance(Instance *c, double t, double h) {
     out = aan_update(&c->s.x.law, h, R(phi), R(dphi), R(phi_ref), R(dphi_ref), R(ddphi_ref),
                      R(tau_h), R(tau_hd));
     R(tau_e) = out.tau_e;
+    R(tau_e_command) = c->s.x.law.last_command;
     R(lam) = out.lam;
     R(s) = out.s;
     IV(fault) = out.fault;

@@ -37,7 +37,7 @@ typedef struct {
     ScalarHill hill;
     KneeParams knee;
     int channel_set;
-    double emg_rms_mv, sensor_noise_mv;
+    double emg_rms_mv, sensor_noise_mv, gain_drift_per_min;
     double tau_act, tau_deact; /* of the wearer's muscle set */
     int n_windows;
     IntentionWindow schedule[MAX_WINDOWS];
@@ -170,6 +170,7 @@ static void block_setup(Instance *c) {
                             CHANNEL_SET_CHOICES);
     x->emg_rms_mv = R(emg_rms);
     x->sensor_noise_mv = R(sensor_noise);
+    x->gain_drift_per_min = R(gain_drift);
     x->tau_act = MUSCLE_SETS[muscles].tau_act;
     x->tau_deact = MUSCLE_SETS[muscles].tau_deact;
     hill_init(&x->hill, &MUSCLE_SETS[muscles], GEOMETRY_COEFFS[geometry]);
@@ -265,7 +266,7 @@ static void block_initial_outputs(Instance *c) { (void)c; }
 /* Wearer.advance -> SimulatedWearer.step(t, h, phi, dphi) */
 static void block_advance(Instance *c, double t, double h) {
     Internal *x = &c->s.x;
-    double unit[HILL_N], u[HILL_N], tau_hd, tau_h = 0.0, emg[N_EMG];
+    double unit[HILL_N], u[HILL_N], tau_hd, tau_h = 0.0, emg[N_EMG], amp;
     const double *carrier, *white;
     tau_hd = hill_terms(&x->hill, R(phi), R(dphi), unit);
     for (int j = 0; j < HILL_N; j++) tau_h += x->activation[j] * unit[j];
@@ -274,12 +275,14 @@ static void block_advance(Instance *c, double t, double h) {
     excitation_for_torque(x, x->intended_last, unit, u);
     memcpy(x->excitation_last, u, sizeof u);
     next_noise(x, &carrier, &white);
+    /* electrode gain drift: a linear rise of the EMG amplitude, the same for every electrode */
+    amp = x->emg_rms_mv * (1.0 + x->gain_drift_per_min * t / 60.0);
     for (int ch = 0; ch < N_EMG; ch++) {
         double drive = 0.0;
         for (int j = 0; j < HILL_N; j++)
             if (CHANNEL_WEIGHTS[x->channel_set][ch][j] != 0.0)
                 drive += CHANNEL_WEIGHTS[x->channel_set][ch][j] * u[j];
-        emg[ch] = x->emg_rms_mv * drive * carrier[ch] + x->sensor_noise_mv * white[ch];
+        emg[ch] = amp * drive * carrier[ch] + x->sensor_noise_mv * white[ch];
     }
     hill_activation_step(&x->hill, x->activation, u, h);
     R(tau) = tau_h;
