@@ -48,7 +48,8 @@ def _progress_bar(scenario: Scenario, enabled: bool) -> tuple[Callable[[float], 
     )
 
     def update(t: float) -> None:
-        bar.update(round(t - scenario.start_time - bar.n, 6))
+        done = min(round(t - scenario.start_time, 6), bar.total)  # never past the end
+        bar.update(done - bar.n)
 
     return update, bar
 
@@ -157,7 +158,9 @@ def run_single(
         keep = plan_recording(scenario, len(system.recorded_names), output_format, out_dir)
         streamed = out_dir / "results.csv" if out_dir and output_format == "csv" else None
         recorder = Recorder(streamed, system.recorded_names, keep=keep)
-        crash_guard.announce_run(scenario, out_dir, recorder.names, list(system.components))
+        crash_guard.announce_run(
+            scenario, out_dir, recorder.names, list(system.components), streamed is not None
+        )
     except BaseException:
         system.free()
         raise
