@@ -23,10 +23,10 @@ from __future__ import annotations
 
 import math
 import re
+import tomllib
 from pathlib import Path
 from typing import Any
 
-import tomllib
 from pydantic import Field, PrivateAttr, field_validator, model_validator
 
 from kneecosim.orchestration.metric_schema import Criterion, Metric, check_metric_names

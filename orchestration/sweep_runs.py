@@ -109,7 +109,7 @@ def _execute(task: CaseTask, folder: Path) -> dict[str, Any]:
         "wall_time": time.perf_counter() - wall0,
         "simulation_wall_time": summary.get("wall_time"),
         "worker": f"{os.uname().nodename}:{os.getpid()}",
-        "finished_at": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds"),
+        "finished_at": _dt.datetime.now(_dt.UTC).isoformat(timespec="milliseconds"),
     }
     write_summary(folder / "summary.json", summary)  # atomic: the folder is renamed when done
     return summary

@@ -6,11 +6,10 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import tomllib
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
-
-import tomllib
 
 from kneecosim import cli
 

@@ -5,11 +5,11 @@ the ``kneecosim identify`` / ``run --params`` command lines."""
 from __future__ import annotations
 
 import math
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
-import tomllib
 
 from kneecosim.cli import main
 from kneecosim.models import hill

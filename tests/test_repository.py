@@ -4,10 +4,10 @@ CHANGELOG, pyproject's promises (issue 12's "repository hygiene" and "self-conta
 from __future__ import annotations
 
 import re
+import tomllib
 from pathlib import Path
 
 import pytest
-import tomllib
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -16,11 +16,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import tomllib
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
-
-import tomllib
 
 #: The order variables are listed in: what a user connects first.
 CAUSALITY_ORDER = ("input", "output", "parameter", "calculatedParameter", "local", "independent")

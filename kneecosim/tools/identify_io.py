@@ -10,13 +10,13 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import tomllib
 
 MAX_GAP_FACTOR = 5.0  # a time step above 5 x the median step is a gap, not jitter (chosen)
 

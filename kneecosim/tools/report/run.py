@@ -13,7 +13,7 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -241,7 +241,7 @@ def run_report(
     from kneecosim.tools.report.figures import experiment_figure
     from kneecosim.tools.report.render import render
 
-    t_start, started, load_at_start = time.perf_counter(), datetime.now(timezone.utc), None
+    t_start, started, load_at_start = time.perf_counter(), datetime.now(UTC), None
     load_at_start = os.getloadavg()
     folder = Path(scenarios or scenarios_dir())
     registry = load_registry(folder)
