@@ -37,7 +37,7 @@ typedef struct {
     ScalarHill hill;
     KneeParams knee;
     int channel_set;
-    double emg_rms_mv, sensor_noise_mv;
+    double emg_rms_mv, sensor_noise_mv, gain_drift_per_min;
     double tau_act, tau_deact; /* of the wearer's muscle set */
     int n_windows;
     IntentionWindow schedule[MAX_WINDOWS];
@@ -170,6 +170,7 @@ static void block_setup(Instance *c) {
                             CHANNEL_SET_CHOICES);
     x->emg_rms_mv = R(emg_rms);
     x->sensor_noise_mv = R(sensor_noise);
+    x->gain_drift_per_min = R(gain_drift);
     x->tau_act = MUSCLE_SETS[muscles].tau_act;
     x->tau_deact = MUSCLE_SETS[muscles].tau_deact;
     hill_init(&x->hill, &MUSCLE_SETS[muscles], GEOMETRY_COEFFS[geometry]);
@@ -274,8 +275,8 @@ static void block_advance(Instance *c, double t, double h) {
     excitation_for_torque(x, x->intended_last, unit, u);
     memcpy(x->excitation_last, u, sizeof u);
     next_noise(x, &carrier, &white);
-    /* electrode gain drift: models.wearer, amp = emg_rms (1 + gain_drift t / 60) */
-    amp = x->emg_rms_mv * (1.0 + R(gain_drift) * t / 60.0);
+    /* electrode gain drift: a linear rise of the EMG amplitude, the same for every electrode */
+    amp = x->emg_rms_mv * (1.0 + x->gain_drift_per_min * t / 60.0);
     for (int ch = 0; ch < N_EMG; ch++) {
         double drive = 0.0;
         for (int j = 0; j < HILL_N; j++)
