@@ -8,6 +8,8 @@
 2. Whole scenarios, the Python FMUs against ``--native`` (every block with a twin swapped),
    through the same Python master: CPU time of the run, real-time factor, and the largest
    |delta knee.phi| between the two runs. Best of ``--repeat``.
+3. The MPC's solve time, FesController (DAQP through Python) against FesControllerC (DAQP in
+   C), each as the FMU reports it (measure_solve_time) over the same 2000 control periods.
 """
 
 from __future__ import annotations
@@ -82,6 +84,38 @@ def scenario_times(name: str, build_dir: Path, repeat: int) -> dict[str, float]:
     }
 
 
+def mpc_solve_times(fmu: Path, n: int = 2000) -> np.ndarray:
+    """solve_time of n MPC steps: a knee swinging around a set point that steps every 0.5 s."""
+    from kneecosim.orchestration.fmi import FmuFile, Slave
+
+    f = FmuFile(fmu)
+    slave = Slave(f, "controller")
+    v = f.variables
+    times = []
+    try:
+        slave.set_value(v["measure_solve_time"], True)
+        slave.setup(0.0, n * 0.01 + 1.0)
+        slave.exit_initialization()
+        for k in range(n):
+            t = k * 0.01
+            phi = 1.1 + 0.35 * np.sin(2.0 * t)
+            values = {
+                "phi": phi,
+                "dphi": 0.7 * np.cos(2.0 * t),
+                "phi_ref": 0.8 if (k // 50) % 2 else 1.3,
+                "Kc": 2000.0 + 500.0 * np.sin(t),
+                "Fc": 150.0 + 40.0 * np.sin(t),
+            }
+            for name, value in values.items():
+                slave.set_value(v[name], float(value))
+            slave.do_step(t, 0.01)
+            times.append(slave.get_value(v["solve_time"]))
+    finally:
+        slave.free()
+        f.cleanup()
+    return np.array(times)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=int, default=100)
@@ -107,6 +141,14 @@ def main() -> None:
             f"   {name:16s} {r['simulated']:6.1f} {r['python']:9.3f} {r['native']:9.3f} "
             f"{r['python'] / r['native']:8.2f} {r['simulated'] / r['native']:18.1f} "
             f"{r['dphi']:15.3g}"
+        )
+
+    print("\n3. MPC solve time per control period (the FMU's solve_time), 2000 periods")
+    for name in ("FesController", "FesControllerC"):
+        times = mpc_solve_times(build_fmu(name, args.build_dir)) * 1e6
+        print(
+            f"   {name:16s} median {np.median(times):8.1f} us   p99 "
+            f"{np.percentile(times, 99):8.1f} us   max {times.max():8.1f} us"
         )
 
 
