@@ -5,7 +5,8 @@
 Everything is WARM (one untimed run of each first: the first call pays the lazy imports and the
 FMU instantiation caches) and measured in CPU time of this process (``time.process_time``), so
 that other load on the shared machine does not blur the ratios; each figure is the best of
-``--repeat`` runs, co-simulation and plain loop alternating in one process.
+``--repeat`` runs, co-simulation and plain loop alternating in one process. The co-simulation /
+plain ratios are also given in wall time (they differ when an FMU works in other threads).
 
 1. MPC solve time in the loop (median, p99), as reported by the controller FMU every 10 ms;
 2. fes_step (10 s simulated) through the master against the same models in one plain Python loop
@@ -30,9 +31,14 @@ from kneecosim.tools.measure import MEASURE_SOLVE_TIME, master_overhead, mpc_sol
 REPO = Path(__file__).resolve().parent.parent
 
 
+WALL: dict[str, list[float]] = {}
+
+
 def cpu(fn, *args) -> tuple[float, object]:
-    t0 = time.process_time()
+    """(CPU seconds, result) of one call; its wall time goes to WALL[fn name]."""
+    w0, t0 = time.perf_counter(), time.process_time()
     out = fn(*args)
+    WALL.setdefault(fn.__name__, []).append(time.perf_counter() - w0)
     return time.process_time() - t0, out
 
 
@@ -95,9 +101,19 @@ def main() -> None:
         ("fes_step plain Python loop, CPU", f"{min(plain):.3f} s", ""),
         ("fes_step co-simulation / plain loop", f"{min(fes) / min(plain):.2f}", "<= 1.5"),
         ("fes_step master / bare FMU calls (CPU)", f"{overhead['ratio']:.3f}", "< 1.3"),
+        (
+            "fes_step co-simulation / plain loop (wall)",
+            f"{min(WALL['run_master']) / min(WALL['run_plain']):.2f}",
+            "",
+        ),
         ("aan_assist co-simulation, CPU (49 s at 1 kHz)", f"{min(aan):.3f} s", ""),
         ("aan_assist plain Python loop, CPU", f"{min(aan_plain):.3f} s", ""),
         ("aan_assist co-simulation / plain loop", f"{min(aan) / min(aan_plain):.2f}", "<= 1.3"),
+        (
+            "aan_assist co-simulation / plain loop (wall)",
+            f"{min(WALL['run_aan']) / min(WALL['run_plain_aan']):.2f}",
+            "",
+        ),
         ("aan_assist real-time factor (wall)", f"{best['real_time_factor']:.1f} x", ">= 3 x"),
         *((f"  {n}: doStep cost per step (wall)", f"{c:.1f} us", "") for n, c in per_step.items()),
     ]

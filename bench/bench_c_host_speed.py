@@ -1,0 +1,67 @@
+"""CPU time of Python FMUs in the plain C host: another build (e.g. pythonfmu-wrapper FMUs of an
+older kneecosim, run with the LD_PRELOAD / PYTHONHOME / PYTHONPATH its doctor printed) against
+this build's loader FMUs (empty environment). Side by side, best of ``--runs``.
+
+    python bench/bench_c_host_speed.py --before OLD_FMU_DIR [--after DIR] [--runs 5]
+
+For each block: CPU time (user + system, the whole process) of a run of 0 s (load, instantiate,
+initialise, free, exit) and of 10 s at the FMU's step, and the exit statuses.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import fmpy
+
+from kneecosim.fmus.build import build_fmu, default_build_dir
+from kneecosim.orchestration.doctor import host_executable, runtime_settings
+
+
+def run(exe: Path, fmu: Path, env: dict[str, str], stop: float) -> tuple[int, float]:
+    md = fmpy.read_model_description(str(fmu))
+    folder = tempfile.mkdtemp(prefix="kneecosim_speed_")
+    try:
+        fmpy.extract(str(fmu), folder)
+        step = float(md.defaultExperiment.stepSize)
+        args = [str(exe), folder, md.coSimulation.modelIdentifier, md.guid, str(stop), str(step)]
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        rc = subprocess.run(args, env=env, capture_output=True, timeout=600).returncode
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    return rc, (r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--before", type=Path, required=True, help="folder of the other FMUs")
+    parser.add_argument("--after", type=Path, default=None, help="this build's FMUs")
+    parser.add_argument("--runs", type=int, default=5)
+    parser.add_argument("--names", nargs="*", default=["KneeJoint", "FesController"])
+    args = parser.parse_args()
+    after = args.after or default_build_dir()
+    exe = host_executable(after, "2.0")
+    s = runtime_settings()
+    old_env = {"LD_PRELOAD": s.libpython or "", "PYTHONHOME": s.pythonhome}
+    old_env["PYTHONPATH"] = ":".join(s.pythonpath)
+    print(
+        f"{'block':15s} {'stop':>5s}  {'before CPU':>10s} {'after CPU':>10s}  exit before / after"
+    )
+    for name in args.names:
+        new = build_fmu(name, after)
+        for stop in (0.0, 10.0):
+            old = [run(exe, args.before / f"{name}.fmu", old_env, stop) for _ in range(args.runs)]
+            cur = [run(exe, new, {}, stop) for _ in range(args.runs)]
+            t_old, t_cur = min(t for _, t in old), min(t for _, t in cur)
+            codes = f"{[rc for rc, _ in old]} / {[rc for rc, _ in cur]}"
+            print(f"{name:15s} {stop:5.1f}  {t_old:9.3f}s {t_cur:9.3f}s  {codes}")
+
+
+if __name__ == "__main__":
+    main()
