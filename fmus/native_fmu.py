@@ -25,8 +25,6 @@ from collections.abc import Iterable
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-NATIVE_DIR = Path(__file__).resolve().parent / "native"
-
 #: C compiler flags: strict IEEE double arithmetic (no FMA contraction, no fast-math), so the C
 #: plant computes the same bits as the Python one for the same sequence of operations.
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math", "-Wall")
@@ -173,10 +171,19 @@ def native_model_description(adapter: type, model_identifier: str, guid: str) ->
 
 
 def build_native_fmu(name: str, adapter: type, source: str, fmu_path: Path) -> Path:
-    """Compile ``native/<source>`` with the adapter's generated header into ``fmu_path``."""
-    src = NATIVE_DIR / source
+    """Compile ``native/<source>`` (package data, found through importlib.resources) with the
+    adapter's generated header into ``fmu_path``."""
+    import importlib.resources
+
+    resource = importlib.resources.files("kneecosim.fmus.native").joinpath(source)
+    with importlib.resources.as_file(resource) as src:
+        return _build_native_fmu(name, adapter, Path(src), fmu_path)
+
+
+def _build_native_fmu(name: str, adapter: type, src: Path, fmu_path: Path) -> Path:
     if not src.exists():
         raise NativeBuildError(f"native source {src} does not exist")
+    source = src.name
     digest = hashlib.sha256(src.read_bytes() + variables_header(adapter, name, "").encode())
     guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"kneecosim:{name}:{digest.hexdigest()}"))
     with tempfile.TemporaryDirectory(prefix=f"kneecosim_{name}_") as tmp:
