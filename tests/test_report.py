@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from kneecosim.cli import main
+from kneecosim.orchestration.metrics import criteria_for_case
 from kneecosim.orchestration.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parent.parent
@@ -103,23 +104,27 @@ def test_every_criterion_has_a_value_and_a_mark(report):
         if value.startswith("not measured"):  # only a failed run leaves a criterion unmeasured
             assert code != 0 and mark == "FAIL", key
     # every [[criteria]] of the scenarios run, under the run's name
-    for run, scenario in (("fes_step_mpc", "fes_step"), ("aan_passive", "aan_passive")):
-        for crit in load_scenario(REPO / "scenarios" / f"{scenario}.toml").criteria:
-            assert f"{run}.{crit.metric}" in criteria
+    runs = (("fes_step_mpc", "fes_step", "mpc"), ("aan_passive", "aan_passive", "realistic"))
+    for run, scenario, case in runs:
+        sc = load_scenario(REPO / "scenarios" / f"{scenario}.toml")
+        for crit in criteria_for_case(sc.criteria, case):
+            assert f"{run}/{case}.{crit.metric}" in criteria
     # the cross-run comparisons declared in fes_step.toml and the benchmark targets
     for key in (
         "fes_step.pp_converges",
         "fes_step.mpc_faster",
         "fes_step.pp_saturates",
+        "fes_step.mpc_does_not_saturate",
         "fes_step.solve_median",
         "fes_step.wall_time",
     ):
         assert key in criteria
     # the report is a view: its values are the runs' own summary.json values
     summary = json.loads((out / "runs" / "fes_step_mpc" / "summary.json").read_text())
-    shown = float(criteria["fes_step_mpc.settling_time"][0])
+    summary = summary["cases"][0]  # the paper-law MPC case
+    shown = float(criteria["fes_step_mpc/mpc.settling_time"][0])
     assert shown == pytest.approx(summary["metrics"]["settling_time"], rel=1e-3)
-    pp = json.loads((out / "runs" / "fes_step_pp" / "summary.json").read_text())
+    pp = json.loads((out / "runs" / "fes_step_pp" / "summary.json").read_text())["cases"][0]
     faster = summary["metrics"]["settling_time"] < pp["metrics"]["settling_time"]
     assert criteria["fes_step.mpc_faster"][1] == ("PASS" if faster else "FAIL")
 
@@ -151,7 +156,7 @@ def test_report_json_holds_every_row_as_the_runs_measured_it(report):
         assert {"experiment", "case", "law", "metric", "value", "bound", "passed"} <= set(row)
         assert ("PASS" if row["passed"] else "FAIL") == criteria[key][1], key
         run, _, metric = key.partition(".")
-        folder = out / "runs" / run
+        folder = out / "runs" / run  # run or run/case
         if not (folder / "summary.json").exists() or row["experiment"] == run:
             continue  # a comparison or a measurement, not one run's criterion
         summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))

@@ -24,6 +24,7 @@ class RunSpec:
     label: str
     overrides: dict[str, Any]
     agreed: tuple[str, ...] | None  # the scenario criteria (metric names) for it; None: all
+    cases: tuple[str, ...] | None = None  # the scenario's cases it runs; None: all
 
 
 @dataclass(frozen=True)
@@ -79,7 +80,8 @@ class Registry:
 
 def _run_spec(run: ReportRun, path: Path) -> RunSpec:
     agreed = None if run.criteria is None else tuple(run.criteria)
-    return RunSpec(run.name, path, run.label, dict(run.set), agreed)
+    cases = None if run.cases is None else tuple(run.cases)
+    return RunSpec(run.name, path, run.label, dict(run.set), agreed, cases)
 
 
 def load_registry(folder: Path) -> Registry:
