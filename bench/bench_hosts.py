@@ -2,7 +2,8 @@
 
     python bench/bench_hosts.py [--c 100] [--fmpy 20] [--libcosim 20] [--build-dir DIR]
 
-Builds every FMU for FMI 2.0 and FMI 3.0, then runs ``--c`` cycles of each in the plain C host
+Builds every Python block for FMI 2.0 and FMI 3.0 and the native KneeJointC (FMI 2.0; the
+other native twins: bench/bench_native.py), then runs ``--c`` cycles of each in the plain C host
 with an empty environment, ``--fmpy`` in fmpy.simulate_fmu and ``--libcosim`` in libcosim
 (FMI 2.0 only: libcosim has no FMI 3.0 import). Half of the cycles unpack into a folder whose
 name has spaces and non-ASCII letters. Prints ok/runs per FMU and host, and every failure.
@@ -15,7 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from kneecosim.fmus.build import build_all
+from kneecosim.fmus.build import ADAPTERS, NATIVE_SOURCES, build_all
 from kneecosim.tools.host_cycles import run_cycles
 
 
@@ -27,7 +28,11 @@ def main() -> int:
     parser.add_argument("--build-dir", type=Path, default=None)
     args = parser.parse_args()
     build_dir = args.build_dir or Path(tempfile.mkdtemp(prefix="kneecosim_bench_hosts_"))
-    fmus = {v: build_all(None, build_dir, fmi_version=v) for v in ("2", "3")}
+    python = sorted(n for n in ADAPTERS if n not in NATIVE_SOURCES)  # every Python block
+    fmus = {
+        "2": build_all([*python, "KneeJointC"], build_dir, fmi_version="2"),
+        "3": build_all(python, build_dir, fmi_version="3"),
+    }
     failed = 0
     for host, n, versions in (
         ("c", args.c, ("2", "3")),

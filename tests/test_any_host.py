@@ -24,7 +24,7 @@ from kneecosim.tools.host_cycles import AWKWARD, run_cycles
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 
-PYTHON_FMUS = sorted(n for n in ADAPTERS if n not in NATIVE_SOURCES)
+PYTHON_FMUS = sorted(n for n in ADAPTERS if n not in NATIVE_SOURCES)  # every Python block
 CYCLES = 3  # per FMU and host in the suite; bench/bench_hosts.py runs 100 / 20 / 20
 
 
@@ -35,7 +35,12 @@ def build_dir(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def fmus(build_dir) -> dict[str, list[Path]]:
-    return {v: build_all(None, build_dir, fmi_version=v) for v in ("2", "3")}
+    """Every Python block for FMI 2.0 and 3.0, and the native KneeJointC (FMI 2.0); the native
+    twins have their own host tests (tests/test_native_twins.py, bench/bench_native.py)."""
+    return {
+        "2": build_all([*PYTHON_FMUS, "KneeJointC"], build_dir, fmi_version="2"),
+        "3": build_all(PYTHON_FMUS, build_dir, fmi_version="3"),
+    }
 
 
 def pick(fmus: dict[str, list[Path]], version: str, name: str) -> Path:
