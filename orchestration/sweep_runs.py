@@ -109,7 +109,7 @@ def _execute(task: CaseTask, folder: Path) -> dict[str, Any]:
         "wall_time": time.perf_counter() - wall0,
         "simulation_wall_time": summary.get("wall_time"),
         "worker": f"{os.uname().nodename}:{os.getpid()}",
-        "finished_at": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds"),
+        "finished_at": _dt.datetime.now(_dt.UTC).isoformat(timespec="milliseconds"),
     }
     write_summary(folder / "summary.json", summary)  # atomic: the folder is renamed when done
     return summary
@@ -163,9 +163,14 @@ def run_case(task: CaseTask) -> dict[str, Any]:
 
 
 def _child_main(argv: list[str]) -> int:
+    """One case in a fresh interpreter; its only output is the summary.json it writes."""
     task = pickle.loads(Path(argv[0]).read_bytes())
     _execute(task, Path(argv[1]))
-    return 0
+    sys.stdout.flush()
+    sys.stderr.flush()
+    # The summary is written (atomically): end here, without the interpreter's finalisation,
+    # where an embedded FMU runtime freeing its objects can abort a finished run (signal 6).
+    os._exit(0)
 
 
 def fingerprint(base_text: str, scenario: Scenario, spec: SweepSpec) -> str:
