@@ -23,7 +23,9 @@ Rules (values in ``parameters.py``):
   (``muscle_identification``, bounded, standard errors reported); and two labelled extensions
   beyond [AAN]: ``rt_reduced_lead``, the real-time estimate plus T dtau/dt (a causal lead, T
   fitted on the fit half) and ``offline_reduced_emd``, the offline model with an
-  electromechanical delay d (EMG leads force) chosen on the fit half.
+  electromechanical delay d (EMG leads force) chosen on the fit half; ``rt_causal_headroom``,
+  the reduced set fitted on the real-time estimator's own (causal) activation, EMG normalised
+  to ``HEADROOM`` x the fit half's maximum so that larger bursts elsewhere are not clipped.
 """
 
 from __future__ import annotations
@@ -66,12 +68,17 @@ ESTIMATORS: dict[str, str] = {
     "offline_full": "offline, full step II set",
     "rt_reduced_lead": "real-time, reduced + lead T (extension)",
     "offline_reduced_emd": "offline, reduced + delay d (extension)",
+    "rt_causal_headroom": "real-time, causal fit + headroom (extension)",
 }
 LEAD_MAX = 0.3  # s, largest lead compensation (chosen: 3x the 2 Hz envelope's lag)
 REST_SIDE = math.radians(30.0)  # rad: seated rests are flexed beyond, standing rests below (chosen)
 SUPPORT_TOLERANCE = math.radians(10.0)  # rad: a rest this far from hanging is supported (chosen)
 MIN_RANGE = math.radians(5.0)  # rad: a recording must move the knee at least this much (chosen)
 EMD_GRID = tuple(0.01 * k for k in range(16))  # s, electromechanical delays tried (chosen)
+# Normalisation level of ``rt_causal_headroom``: HEADROOM x the fit half's envelope maximum above
+# rest (chosen: the maximum is no MVC; the fitted gains < 0.5 say the maximum drives the muscles
+# to under half the literature strength, so 2 x the maximum stays below an MVC; docs §6b).
+HEADROOM = 2.0
 
 
 @dataclass(frozen=True)
@@ -125,6 +132,7 @@ class HalfResult:
     lead: float  # s
     emd: float  # s
     c_offline: np.ndarray  # (N, 4) normalised with the fit half's levels
+    causal_headroom: ReducedFitResult  # the reduced set of ``rt_causal_headroom``
 
 
 def rest_holds(
@@ -233,6 +241,15 @@ def offline_activation(
     k = int(round(delay * prep.rec.fs))
     if k > 0:
         c = np.vstack([np.repeat(c[:1], k, axis=0), c[:-k]])
+    return ident.activation_series(c, prep.rec.fs, start.tau_act, start.tau_deact)
+
+
+def causal_activation(
+    prep: Prepared, rest: np.ndarray, mvc: np.ndarray, start: HillMuscleParams
+) -> np.ndarray:
+    """Eq. (5) activation (N, 8) of the causal envelope normalised with (rest, mvc): the
+    activation the real-time estimator computes, as a series."""
+    c = np.clip((prep.env_causal - rest) / (mvc - rest), 0.0, 1.0)[:, list(UCI_CHANNEL_MAP)]
     return ident.activation_series(c, prep.rec.fs, start.tau_act, start.tau_deact)
 
 
@@ -345,6 +362,14 @@ def analyse_half(
     est["offline_reduced_emd"] = ident.muscle_torque(
         reduced_d.params, prep.phi, prep.dphi, act_d, geometry
     )
+    h_mvc = c_rest + HEADROOM * (c_mvc - c_rest)
+    causal_fit = identify_reduced(
+        [segment(prep, train, causal_activation(prep, c_rest, h_mvc, start), step)],
+        start,
+        lags,
+        label=f"reduced, causal fit + headroom ({fit_half} half)",
+    )
+    est["rt_causal_headroom"] = run_estimator(prep, causal_fit.params, h_mvc, c_rest)
     unscaled = ident.muscle_torque(start, prep.phi, prep.dphi, act, geometry)
     scores = {
         k: (Score.of(prep.tau_id[train], v[train]), Score.of(prep.tau_id[test], v[test]))
@@ -364,6 +389,7 @@ def analyse_half(
         lead,
         emd,
         c_off,
+        causal_fit,
     )
 
 

@@ -226,19 +226,44 @@ def test_acceptance_check_fails_on_emg_that_does_not_belong_to_the_movement(tmp_
     assert not sitting_acceptance(summary)
 
 
-def test_standing_recording_real_time_correlation_first_half(shipped_run):
+def test_standing_recording_real_time_correlation_both_halves(shipped_run):
+    """Issue 15: standing, r >= 0.7 on the held-out half, both ways, with the labelled
+    extension (causal fit + normalisation headroom, docs/identification.md §6b)."""
     summary = shipped_run["5Npie"]
     assert summary["posture"] == "standing"
-    assert summary["halves"]["first"]["scores"]["rt_reduced"]["scored"]["r"] >= 0.7
+    for half in ("first", "second"):
+        scores = summary["halves"][half]["scores"]
+        assert scores["rt_causal_headroom"]["scored"]["r"] >= 0.7, half
+    assert summary["halves"]["first"]["headroom"] == 2.0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="target missed: fitted on the 2nd half, the real-time r on the 1st is 0.63 (< 0.7)",
-)
-def test_standing_recording_real_time_correlation_second_half(shipped_run):
-    summary = shipped_run["5Npie"]
-    assert summary["halves"]["second"]["scores"]["rt_reduced"]["scored"]["r"] >= 0.7
+def test_plain_standing_estimator_is_reported_beside_the_extension(shipped_run):
+    """The plain real-time estimator stays reported: fitted on the 1st half it meets r >= 0.7;
+    fitted on the 2nd it does not (r 0.63 measured), and the summary says so."""
+    halves = shipped_run["5Npie"]["halves"]
+    plain = {h: halves[h]["scores"]["rt_reduced"]["scored"]["r"] for h in ("first", "second")}
+    assert plain["first"] >= 0.7
+    assert 0.0 < plain["second"] < 0.7
+    assert set(halves["second"]["causal_headroom"]) == set(halves["second"]["reduced"])
+
+
+def test_standing_check_fails_on_emg_that_does_not_belong_to_the_movement(tmp_path, capsys):
+    """5Npie with the EMG rows shifted by half the record: the extension must miss r >= 0.7."""
+    src = read_uci(shipped_recordings()["5Npie"])
+    rows = np.column_stack([np.roll(src.emg, len(src.emg) // 2, axis=0), src.angle_deg])
+    path = tmp_path / "5Npie.txt"
+    body = "\n".join("\t".join(f"{v:g}" for v in row) for row in rows)
+    path.write_text(_header().replace("3000", str(len(rows))) + body + "\n")
+    code, _, err = _emg_torque([str(path), "--out-dir", str(tmp_path / "o")], capsys)
+    assert code == 0, err
+    halves = json.loads((tmp_path / "o" / "emg_torque.json").read_text())["halves"]
+    assert min(h["scores"]["rt_causal_headroom"]["scored"]["r"] for h in halves.values()) < 0.7
+
+
+def test_causal_headroom_extension_keeps_the_sitting_acceptance(shipped_run):
+    for half in shipped_run["5Nsen"]["halves"].values():
+        rt = half["scores"]["rt_causal_headroom"]["scored"]
+        assert rt["r2"] >= 0.5 and rt["r"] >= 0.85
 
 
 def test_literature_set_is_shown_only_with_its_fitted_gain(shipped_run):
@@ -278,6 +303,7 @@ def test_figure_shows_posture_halves_delays_and_credit():
     assert "posture sitting" in joined and "goniometer offset +27.4 deg" in joined
     assert "1st half" in texts and "2nd half" in texts
     assert "lead T = " in joined and "electromechanical delay d = " in joined
+    assert "causal fit + normalisation headroom (extension beyond [AAN])" in joined
     assert "O. Sanchez and J. Sotelo, CC BY 4.0" in joined
 
 

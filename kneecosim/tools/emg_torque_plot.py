@@ -97,6 +97,15 @@ def emg_torque_figure(prep, halves):
             label=f"{label} = {d1:.0f} / {d2:.0f} ms (extension beyond [AAN]): "
             f"R² {a.r2:.2f} / {b.r2:.2f}, r {a.r:.2f} / {b.r:.2f}",
         )
+    a, b = first.scores["rt_causal_headroom"][1], second.scores["rt_causal_headroom"][1]
+    ax.plot(
+        t,
+        np.where(prep.valid, _held_out(halves, "rt_causal_headroom"), np.nan),
+        "C5",
+        lw=1.2,
+        label="real-time, causal fit + normalisation headroom (extension beyond [AAN]): "
+        f"R² {a.r2:.2f} / {b.r2:.2f}, r {a.r:.2f} / {b.r:.2f}",
+    )
     ax.set_ylabel("torque (N m)")
     _legend_beside(ax)
     ax = axes[3]

@@ -59,8 +59,28 @@ def _score_json(score) -> dict[str, float | None]:
     return {k: (None if not math.isfinite(v) else v) for k, v in vars(score).items()}
 
 
+def _factor_cells(red) -> str:
+    cells = []
+    for name, value, se in zip(red.names, red.values, red.relative_std, strict=True):
+        if name in red.fixed:
+            why = "silent group" if name.startswith("gain") else "not identified, literature"
+            cells.append(f"{name} {value:.3g} (fixed: {why})")
+            continue
+        tag = "" if name in red.identified else ", not identified"
+        tag += ", at a bound" if name in red.at_bounds else ""
+        cells.append(f"{name} {value:.3g} (+- {min(se, 99.99):.0%}{tag})")
+    return "; ".join(cells)
+
+
+def _factors_json(red) -> dict[str, Any]:
+    return {
+        n: {"value": v, "relative_se": se if math.isfinite(se) else None, "fixed": n in red.fixed}
+        for n, v, se in zip(red.names, red.values, red.relative_std, strict=True)
+    }
+
+
 def _print_half(prep, half) -> None:
-    from kneecosim.models.uci_analysis import ESTIMATORS
+    from kneecosim.models.uci_analysis import ESTIMATORS, HEADROOM
 
     ref = prep.tau_id[half.test]
     print(
@@ -79,17 +99,7 @@ def _print_half(prep, half) -> None:
         f"fit half (EMG normalised to the recording's maximum, not an MVC); unscaled, the "
         f"literature set is off by {half.literature_unscaled_rms:.3g} N m rms: not a result"
     )
-    red = half.reduced
-    cells = []
-    for name, value, se in zip(red.names, red.values, red.relative_std, strict=True):
-        if name in red.fixed:
-            why = "silent group" if name.startswith("gain") else "not identified, literature"
-            cells.append(f"{name} {value:.3g} (fixed: {why})")
-            continue
-        tag = "" if name in red.identified else ", not identified"
-        tag += ", at a bound" if name in red.at_bounds else ""
-        cells.append(f"{name} {value:.3g} (+- {min(se, 99.99):.0%}{tag})")
-    print(f"    reduced set: {'; '.join(cells)}")
+    print(f"    reduced set: {_factor_cells(half.reduced)}")
     full = half.full
     ses = [v for seq in full.relative_std.values() for v in seq if math.isfinite(v)]
     weak = sum(1 for v in ses if v > 1.0)
@@ -102,9 +112,16 @@ def _print_half(prep, half) -> None:
         f"    extensions beyond [AAN]: real-time lead T = {half.lead * 1e3:.0f} ms, "
         f"offline electromechanical delay d = {half.emd * 1e3:.0f} ms (both chosen on the fit half)"
     )
+    print(
+        f"    extension beyond [AAN], causal fit + headroom: the reduced set fitted on the "
+        f"real-time estimator's own activation, EMG normalised to {HEADROOM:g} x the fit half's "
+        f"maximum: {_factor_cells(half.causal_headroom)}"
+    )
 
 
 def _summary(prep, halves, figure: Path) -> dict[str, Any]:
+    from kneecosim.models.uci_analysis import HEADROOM
+
     out: dict[str, Any] = {
         "recording": str(prep.rec.path),
         "posture": prep.posture.name,
@@ -122,14 +139,7 @@ def _summary(prep, halves, figure: Path) -> dict[str, Any]:
                 k: {"fit": _score_json(a), "scored": _score_json(b)}
                 for k, (a, b) in half.scores.items()
             },
-            "reduced": {
-                n: {
-                    "value": v,
-                    "relative_se": se if math.isfinite(se) else None,
-                    "fixed": n in red.fixed,
-                }
-                for n, v, se in zip(red.names, red.values, red.relative_std, strict=True)
-            },
+            "reduced": _factors_json(red),
             "reduced_identified": list(red.identified),
             "reduced_fixed": list(red.fixed),
             "reduced_at_bounds": list(red.at_bounds),
@@ -147,6 +157,8 @@ def _summary(prep, halves, figure: Path) -> dict[str, Any]:
             },
             "lead_s": half.lead,
             "emd_s": half.emd,
+            "causal_headroom": _factors_json(half.causal_headroom),
+            "headroom": HEADROOM,
         }
     return out
 
