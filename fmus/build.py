@@ -136,16 +136,8 @@ def build_fmu(
         return fmu_path
     if name in NATIVE_SOURCES and fmi_version != "2.0":
         raise ValueError(f"{name} is a native FMI 2.0 FMU; it has no FMI 3.0 build")
-    if name in TWINS:
+    if name in TWINS or name in NATIVE_SOURCES:
         build_twin_fmu(name, cls, fmu_path)
-        stamp.write_text(wanted)
-        return fmu_path
-    if name in NATIVE_SOURCES:
-        if fmi_version != "2.0":
-            raise ValueError(f"{name} is a native FMI 2.0 FMU; it has no FMI 3.0 build")
-        from kneecosim.fmus.native_fmu import build_native_fmu
-
-        build_native_fmu(name, cls, NATIVE_SOURCES[name], fmu_path)
     else:
         module_name, class_name = ADAPTERS[name].split(":")
         module = f"kneecosim_fmu_{name}"

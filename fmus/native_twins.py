@@ -69,10 +69,15 @@ TWINS: dict[str, Twin] = {
 }
 
 
+#: The native knee plant (issue 14), on the same runtime; listed apart from TWINS, as
+#: kneecosim.fmus.build.NATIVE_SOURCES, because it predates the twins and ships in the wheel.
+KNEE_JOINT_TWIN = Twin("KneeJointC", "KneeJoint", "knee_joint.c")
+
+
 def native_swaps() -> dict[str, str]:
     """Python FMU name -> its native twin (KneeJoint -> KneeJointC included)."""
     swaps = {t.python_fmu: t.name for t in TWINS.values()}
-    swaps["KneeJoint"] = "KneeJointC"
+    swaps[KNEE_JOINT_TWIN.python_fmu] = KNEE_JOINT_TWIN.name
     return swaps
 
 
@@ -195,7 +200,7 @@ def data_header(twin: Twin) -> str:
 
 def build_twin_fmu(name: str, adapter: type, fmu_path: Path) -> Path:
     """Compile the twin ``name`` with its adapter's generated header into ``fmu_path``."""
-    twin = TWINS[name]
+    twin = KNEE_JOINT_TWIN if name == KNEE_JOINT_TWIN.name else TWINS[name]
     guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"kneecosim:{name}:{source_digest(twin, adapter)}"))
     with tempfile.TemporaryDirectory(prefix=f"kneecosim_{name}_") as tmp:
         work = Path(tmp)
