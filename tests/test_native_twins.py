@@ -19,13 +19,13 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
+from twin_checks import assert_twins_agree, drive, random_sequence, refusal
 
 from kneecosim.fmus.build import build_fmu
 from kneecosim.fmus.native_fmu import find_compiler
 from kneecosim.fmus.native_twins import TWINS
 from kneecosim.orchestration.doctor import run_in_c_host
 from kneecosim.orchestration.fmi import FmuFile, Slave
-from tests.twin_checks import assert_twins_agree, drive, random_sequence, refusal
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 
