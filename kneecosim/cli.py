@@ -25,7 +25,7 @@ from kneecosim.errors import EXIT_USAGE, reported
 
 #: Modules that add sub-commands with ``register(subparsers)``.
 COMMAND_MODULES: list[str] = [
-    "kneecosim.orchestration.doctor",
+    "kneecosim.app.doctor",
     "kneecosim.tools.geometry",
     "kneecosim.tools.report",
     "kneecosim.tools.identify",
