@@ -10,10 +10,8 @@ import json
 import os
 import resource
 import signal
-import socket
 import subprocess
 import sys
-import threading
 import time
 import zipfile
 from collections.abc import Callable
@@ -26,6 +24,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 from test_archive_security import _bomb  # noqa: E402
 from test_crash_guard import build_crash_fmu  # noqa: E402
 from test_faults import CLI, run_cli  # noqa: E402
+from test_sweep_reliability import serve_fake_scheduler  # noqa: E402
 
 
 @dataclass
@@ -179,27 +178,7 @@ def stale_outputs(folder: Path, fmus: dict) -> tuple[int, str]:
 
 def scheduler(behaviour: str):
     def run(folder: Path, fmus: dict) -> tuple[int, str]:
-        server = socket.socket()
-        server.bind(("127.0.0.1", 0))
-        server.listen()
-        server.settimeout(0.2)
-        stop = threading.Event()
-
-        def loop() -> None:
-            conns = []
-            while not stop.is_set():
-                try:
-                    conn, _ = server.accept()
-                except TimeoutError:
-                    continue
-                conns.append(conn)
-                if behaviour == "garbage":
-                    conn.sendall(b"HTTP/1.1 400 Bad Request\r\n\r\n")
-            for conn in conns:
-                conn.close()
-
-        threading.Thread(target=loop, daemon=True).start()
-        address = f"tcp://127.0.0.1:{server.getsockname()[1]}"
+        address, stop = serve_fake_scheduler(behaviour)
         sweep = _sweep(folder, fmus, "[0]")
         try:
             t0 = time.monotonic()
@@ -207,7 +186,6 @@ def scheduler(behaviour: str):
             took = time.monotonic() - t0
         finally:
             stop.set()
-            server.close()
         line = _line(proc.stderr).replace(address, "tcp://127.0.0.1:PORT")
         return proc.returncode, f"{line} (after {took:.1f} s)"
 

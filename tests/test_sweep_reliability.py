@@ -63,7 +63,7 @@ def _rows(out: Path) -> dict[str, dict[str, str]]:
         return {r["run_id"]: r for r in csv.DictReader(f)}
 
 
-def _serve(behaviour: str) -> tuple[str, threading.Event]:
+def serve_fake_scheduler(behaviour: str) -> tuple[str, threading.Event]:
     """A TCP server on a free port: "garbage" answers like an HTTP server, "silent" never."""
     server = socket.socket()
     server.bind(("127.0.0.1", 0))
@@ -97,7 +97,7 @@ def test_a_scheduler_that_is_not_dask_is_refused_quickly(crash_fmu, tmp_path, be
         address, stop = f"tcp://127.0.0.1:{probe.getsockname()[1]}", threading.Event()
         probe.close()
     else:
-        address, stop = _serve(behaviour)
+        address, stop = serve_fake_scheduler(behaviour)
     sweep = _sweep(tmp_path, crash_fmu, [0])
     try:
         t0 = time.monotonic()
