@@ -23,7 +23,7 @@ from pathlib import Path
 import fmpy
 
 from kneecosim.fmus.build import build_fmu, default_build_dir
-from kneecosim.orchestration.doctor import host_executable, runtime_settings
+from kneecosim.fmus.host_check import host_executable, runtime_settings
 
 
 def run(exe: Path, fmu: Path, env: dict[str, str], stop: float) -> tuple[int, float]:

@@ -54,7 +54,7 @@ def run_plain() -> None:
 def run_aan(resolve, stepping: str = "auto") -> dict:
     """aan_assist (49 s at 1 kHz) through the master: its summary (wall time, costs)."""
     from kneecosim.orchestration.runner import run_single
-    from kneecosim.orchestration.scenario import load_scenario
+    from kneecosim.orchestration.scenario.schema import load_scenario
 
     scenario = load_scenario(REPO / "scenarios" / "aan_assist.toml")
     summary, _ = run_single(scenario, None, resolve, stepping=stepping)

@@ -12,7 +12,8 @@
 3. The MPC's solve time, FesController (DAQP through Python) against FesControllerC (DAQP in
    C), each as the FMU reports it (measure_solve_time) over the same 2000 control periods.
 4. Stepping ``--native``: the master's Python loop against the compiled stepping kernel
-   (orchestration/step_kernel.py), side by side: CPU time of ``System.run`` (initialisation and
+   (orchestration/master/step_kernel.py), side by side: CPU time of ``System.run``
+   (initialisation and
    stepping, rows kept in memory; loading the FMUs is not in it) and of the whole run
    (``run_single``: loading, stepping, metrics), the real-time factor of the stepping, the wall
    time spent inside the FMUs' doStep, and whether the rows are identical. Best of ``--repeat``.
@@ -36,9 +37,9 @@ import numpy as np
 
 from kneecosim.app.native import native_names, native_scenario
 from kneecosim.fmus.build import PACKAGE_ROOT, build_fmu
-from kneecosim.orchestration.doctor import run_in_c_host
+from kneecosim.fmus.host_check import run_in_c_host
 from kneecosim.orchestration.runner import run_single
-from kneecosim.orchestration.scenario import load_scenario
+from kneecosim.orchestration.scenario.schema import load_scenario
 
 SCENARIOS = ("fes_step", "fes_disturbance", "aan_assist", "aan_resist")
 
@@ -94,7 +95,7 @@ def scenario_times(name: str, build_dir: Path, repeat: int) -> dict[str, float]:
 
 def mpc_solve_times(fmu: Path, n: int = 2000) -> np.ndarray:
     """solve_time of n MPC steps: a knee swinging around a set point that steps every 0.5 s."""
-    from kneecosim.orchestration.fmi import FmuFile, Slave
+    from kneecosim.orchestration.master.fmi import FmuFile, Slave
 
     f = FmuFile(fmu)
     slave = Slave(f, "controller")
@@ -127,8 +128,8 @@ def mpc_solve_times(fmu: Path, n: int = 2000) -> np.ndarray:
 def stepping_times(name: str, build_dir: Path, repeat: int) -> dict[str, dict]:
     """Per stepping ("python", "auto"): best CPU of System.run and of run_single, the FMUs'
     doStep wall time, the loop that ran (and why not the kernel), the recorded rows."""
-    from kneecosim.orchestration.recorder import Recorder
-    from kneecosim.orchestration.system import System
+    from kneecosim.orchestration.master.system import System
+    from kneecosim.orchestration.outputs.recorder import Recorder
 
     scenario, _ = native_scenario(load_scenario(PACKAGE_ROOT / "scenarios" / f"{name}.toml"))
 

@@ -124,7 +124,7 @@ def fault_rows(fmus: dict[str, Path], work: Path) -> list[str]:
 ISSUE13_NOTES = """
 What holds these rows up (each a module of its own):
 
-- *Crash guard* (`orchestration/crash_guard.py`): `kneecosim run` forks; the child runs, the
+- *Crash guard* (`orchestration/guard/crash_guard.py`): `kneecosim run` forks; the child runs, the
   parent waits. A child that ends without saying so (a signal, `exit()` inside an FMU) is
   reported by the parent: results.csv cut to its last whole row (rows are written unbuffered,
   one `write` each, so every row recorded before the crash is there), summary.json with
@@ -135,18 +135,18 @@ What holds these rows up (each a module of its own):
 - *Stop signals*: SIGINT, SIGTERM and SIGHUP set the same flag; the parent passes them on; a
   second one more than 1 s later interrupts at once; a run that does not stop within 30 s
   (stuck in native code) is killed and reported.
-- *Archives* (`orchestration/safe_archive.py`): every FMU and SSP extraction checks names
+- *Archives* (`orchestration/guard/safe_archive.py`): every FMU and SSP extraction checks names
   (zip-slip), the total uncompressed size (1 GiB, `KNEECOSIM_MAX_UNZIPPED_MB`) and each
   member's compression ratio (200, `KNEECOSIM_MAX_ZIP_RATIO`) before writing a byte, and counts
   the bytes written.
-- *Output folder* (`orchestration/run_folder.py`): `flock` on `<out>/.kneecosim.lock`; an
+- *Output folder* (`orchestration/outputs/run_folder.py`): `flock` on `<out>/.kneecosim.lock`; an
   earlier run's results, summary, figures and case folders are removed before a run starts.
-- *Limits* (`orchestration/limits.py`): rows are kept in memory only when metrics, criteria,
+- *Limits* (`orchestration/guard/limits.py`): rows are kept in memory only when metrics, criteria,
   the figure, .mat/.parquet or the Python API need them, at most 50 million values
   (`KNEECOSIM_MAX_VALUES`); beyond that a run is refused before it starts, and without such a
   need results.csv streams alone. The schema refuses more than 1e9 steps and sweeps of more
   than 100000 runs; `--workers` is capped at the core count.
-- *Sweeps* (`orchestration/sweep_cluster.py`): `--scheduler` must answer with a Dask handshake
+- *Sweeps* (`orchestration/sweep/cluster.py`): `--scheduler` must answer with a Dask handshake
   within `KNEECOSIM_SCHEDULER_TIMEOUT` s (default 10); a run that kills its worker is not
   retried on the next worker, and every run lost with a worker is run again once in a process
   of its own, where only the culprit can fail; Dask's log goes to `<out>/dask.log`.

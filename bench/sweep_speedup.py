@@ -30,7 +30,7 @@ from pathlib import Path
 
 from dask.distributed import LocalCluster
 
-from kneecosim.orchestration.sweep import run_sweep
+from kneecosim.orchestration.sweep.run import run_sweep
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -31,7 +31,7 @@ from kneecosim.app.options import (
 )
 from kneecosim.app.resolve import fmu_resolver, known_fmus
 from kneecosim.errors import UsageError
-from kneecosim.orchestration.scenario import Scenario, apply_overrides
+from kneecosim.orchestration.scenario.schema import Scenario, apply_overrides
 
 ENDED_NORMALLY = ("ok", "terminated")
 
@@ -97,7 +97,7 @@ class Result:
     def plot(self, path: str | Path | None = None) -> Any:
         """The scenario's figure (its ``[plot]`` layout) as a matplotlib Figure; also saved to
         ``path`` (PNG, or by its suffix) if given."""
-        from kneecosim.orchestration.plotting import draw_runs, save_figure
+        from kneecosim.orchestration.outputs.plotting import draw_runs, save_figure
 
         if not self.scenario.plot.panels:
             raise UsageError(f"{self.scenario.where}: the scenario has no [plot] panels")
@@ -158,7 +158,7 @@ def run(
         Show a progress bar (tqdm.auto: a widget in a notebook).
     stepping : str
         ``"auto"``: when every FMU is native, step in the compiled kernel
-        (``kneecosim.orchestration.step_kernel``), else in the Python loop; ``"python"``: the
+        (``kneecosim.orchestration.master.step_kernel``), else in the Python loop; ``"python"``: the
         Python loop (the reference); ``"compiled"``: the kernel (a failed run if it cannot).
         The summary's ``stepping`` says which ran, and why not the kernel.
 
@@ -168,7 +168,7 @@ def run(
         A failed run is a Result too (``result.ok`` is False, ``result.summary["message"]``
         and ``["fmu_log"]`` say why); bad input raises.
     """
-    from kneecosim.orchestration.metrics import criteria_for_case
+    from kneecosim.orchestration.outputs.metrics import criteria_for_case
     from kneecosim.orchestration.runner import run_scenario, run_single
 
     options = RunOptions(
@@ -217,7 +217,7 @@ def run(
 
 
 def _read_back(sc: Scenario, summary: dict[str, Any], folder: Path) -> Result:
-    from kneecosim.orchestration.recorder import read_results
+    from kneecosim.orchestration.outputs.recorder import read_results
 
     def data(where: Path) -> dict[str, np.ndarray]:
         csv = where / "results.csv"
@@ -288,7 +288,7 @@ def sweep(
     progress, figure : bool
         Show a progress bar; draw the sweep figure.
     """
-    from kneecosim.orchestration.sweep import run_sweep
+    from kneecosim.orchestration.sweep.run import run_sweep
 
     path = Path(sweep)
     if not path.is_file() and path.suffix == "" and "/" not in str(sweep):

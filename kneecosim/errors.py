@@ -45,7 +45,9 @@ def reported(command: Callable[[], int], debug: bool) -> int:
     Bad input (:class:`UsageError`, a scenario's ``ScenarioError``) exits 2; Ctrl-C 1; anything
     else is a bug: exit 3 (``debug`` prints the traceback).
     """
-    from kneecosim.orchestration.scenario import ScenarioError  # not at import: a leaf module
+    from kneecosim.orchestration.scenario.schema import (
+        ScenarioError,  # not at import: a leaf module
+    )
 
     try:
         return command()

@@ -1,1 +1,1 @@
-"""FMI master algorithm, scenario loading, recording and CLI. Knows FMI, not knees."""
+"""The FMI master and its surroundings: scenarios, sweeps, SSP, outputs. Knows FMI, not knees."""

@@ -9,18 +9,20 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from kneecosim.orchestration import crash_guard
-from kneecosim.orchestration.limits import plan_recording
-from kneecosim.orchestration.master import FmuResolver, RunResult, System
-from kneecosim.orchestration.metrics import (
+from kneecosim.orchestration.guard import crash_guard
+from kneecosim.orchestration.guard.limits import plan_recording
+from kneecosim.orchestration.master.loading import FmuResolver
+from kneecosim.orchestration.master.outcome import RunResult
+from kneecosim.orchestration.master.system import System
+from kneecosim.orchestration.outputs.formats import describe_columns, write_outputs
+from kneecosim.orchestration.outputs.metrics import (
     MetricError,
     compute_metrics,
     criteria_for_case,
     evaluate_criteria,
 )
-from kneecosim.orchestration.output_formats import describe_columns, write_outputs
-from kneecosim.orchestration.recorder import Recorder, write_summary
-from kneecosim.orchestration.scenario import (
+from kneecosim.orchestration.outputs.recorder import Recorder, write_summary
+from kneecosim.orchestration.scenario.schema import (
     Scenario,
     ScenarioError,
     apply_overrides,
@@ -268,7 +270,9 @@ def run_scenario(
         }
         write_summary(out_dir / "summary.json", summary)
     if figure and scenario.plot.panels and runs:
-        from kneecosim.orchestration.plotting import plot_runs  # matplotlib: only when drawing
+        from kneecosim.orchestration.outputs.plotting import (
+            plot_runs,  # matplotlib: only when drawing
+        )
 
         layout = scenario.plot.layout()
         if summary["status"] in ENDED_NORMALLY:  # the results are written: a failure is a bug

@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from kneecosim.orchestration.runner import run_single
-from kneecosim.orchestration.scenario import apply_overrides, load_scenario
+from kneecosim.orchestration.scenario.schema import apply_overrides, load_scenario
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 
@@ -27,7 +27,7 @@ def failed_criteria(summary: dict) -> list[str]:
 
 def run_case(name: str, case: str, resolve, **overrides: Any) -> tuple[dict, dict]:
     """Run one named [[cases]] entry of scenarios/<name>.toml (its overrides and criteria)."""
-    from kneecosim.orchestration.metrics import criteria_for_case
+    from kneecosim.orchestration.outputs.metrics import criteria_for_case
 
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
     chosen = [c for c in scenario.cases if c.name == case]

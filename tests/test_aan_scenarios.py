@@ -69,7 +69,7 @@ def test_estimator_fmu_takes_identified_muscle_parameters(resolve):
     the torque is linear in F_max (eq. 4), so doubling every F_max doubles tau_h."""
     from kneecosim.models.geometry import MUSCLE_NAMES
     from kneecosim.models.parameters import AAN_IDENTIFIED
-    from kneecosim.orchestration.scenario import scenario_from_dict
+    from kneecosim.orchestration.scenario.schema import scenario_from_dict
 
     inputs = {f"emg_{k}": 0.3 for k in range(1, 5)} | {"phi": 1.0, "dphi": 0.2}
     doubled = {f"F_max_{m}": 2 * f for m, f in zip(MUSCLE_NAMES, AAN_IDENTIFIED.F_max)}

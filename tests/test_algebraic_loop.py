@@ -24,10 +24,10 @@ from fmpy.validation import validate_fmu
 from kneecosim.cli import main
 from kneecosim.fmus.build import build_fmu
 from kneecosim.fmus.native_fmu import build_c_fmu, find_compiler
-from kneecosim.orchestration.graph import AlgebraicLoopWarning
-from kneecosim.orchestration.master import System
+from kneecosim.orchestration.master.graph import AlgebraicLoopWarning
+from kneecosim.orchestration.master.system import System
 from kneecosim.orchestration.runner import run_single
-from kneecosim.orchestration.scenario import ScenarioError, scenario_from_dict
+from kneecosim.orchestration.scenario.schema import ScenarioError, scenario_from_dict
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 

@@ -21,9 +21,9 @@ import numpy as np
 import pytest
 
 from kneecosim.fmus.build import ADAPTERS, NATIVE_SOURCES, build_all, build_script_fmu
+from kneecosim.fmus.host_check import run_in_c_host
 from kneecosim.fmus.native_fmu import find_compiler
-from kneecosim.orchestration.doctor import run_in_c_host
-from kneecosim.orchestration.fmi import FmiError, FmuFile, Slave
+from kneecosim.orchestration.master.fmi import FmiError, FmuFile, Slave
 from kneecosim.tools.host_cycles import AWKWARD, run_cycles
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
@@ -131,7 +131,7 @@ def test_fes_controller_declares_its_fixed_step(fmus):
 
 @pytest.mark.parametrize("version", ["2", "3"])
 def test_wrong_guid_is_refused_with_a_reason(version, fmus, build_dir, tmp_path):
-    from kneecosim.orchestration.doctor import host_executable
+    from kneecosim.fmus.host_check import host_executable
 
     fmu = pick(fmus, version, "KneeJoint")
     md = fmpy.read_model_description(str(fmu))

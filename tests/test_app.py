@@ -13,7 +13,7 @@ import pytest
 import kneecosim
 from kneecosim import cli
 from kneecosim.orchestration import runner
-from kneecosim.orchestration.recorder import read_results
+from kneecosim.orchestration.outputs.recorder import read_results
 
 ORCHESTRATION = Path(runner.__file__).resolve().parent
 APP_MODULES = ("kneecosim.app", "kneecosim.cli", "kneecosim.api", "kneecosim.tools")

@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 
 from kneecosim.cli import main
-from kneecosim.orchestration import safe_archive
-from kneecosim.orchestration.safe_archive import ArchiveError, check_archive, extract_archive
+from kneecosim.orchestration.guard import safe_archive
+from kneecosim.orchestration.guard.safe_archive import ArchiveError, check_archive, extract_archive
 
 ZEROS_MIB = 300  # deflates about 1000:1, far over the default ratio cap of 200
 

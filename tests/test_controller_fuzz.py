@@ -22,7 +22,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from kneecosim.app.resolve import fmu_resolver
-from kneecosim.orchestration.fmi import FmiError, FmuFile, Slave
+from kneecosim.orchestration.master.fmi import FmiError, FmuFile, Slave
 
 #: Examples per controller configuration (CI default: 1500, i.e. 4500 in all).
 EXAMPLES = int(os.environ.get("KNEECOSIM_FUZZ_EXAMPLES", "1500"))

@@ -18,7 +18,7 @@ from kneecosim.models.demar import pulse_width_for
 from kneecosim.models.iofl import SimplifiedCoefficients, simplified_rhs
 from kneecosim.models.parameters import DEFAULT_STIMULATION, FES_HEALTHY
 from kneecosim.orchestration.runner import run_single
-from kneecosim.orchestration.scenario import scenario_from_dict
+from kneecosim.orchestration.scenario.schema import scenario_from_dict
 
 ALPHA = 0.3
 STOP = 1.6  # a multiple of every communication step below

@@ -267,7 +267,7 @@ def test_a_very_long_run_needing_memory_is_refused_up_front(crash_fmu, tmp_path)
 def test_a_run_without_metrics_streams_and_keeps_no_rows(crash_fmu, tmp_path, monkeypatch):
     """Over the cap with nothing needing memory: results.csv gets every row, memory none."""
     from kneecosim.cli import main
-    from kneecosim.orchestration import recorder as recorder_module
+    from kneecosim.orchestration.outputs import recorder as recorder_module
 
     monkeypatch.setenv("KNEECOSIM_MAX_VALUES", "100")  # 11 rows x 3 columns = 33 fits
     monkeypatch.setenv("KNEECOSIM_CRASH_GUARD", "0")  # in this process, to see the Recorder

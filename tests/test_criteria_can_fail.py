@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from kneecosim.orchestration.metrics import compute_metrics, evaluate_criteria
-from kneecosim.orchestration.scenario import load_scenario
+from kneecosim.orchestration.outputs.metrics import compute_metrics, evaluate_criteria
+from kneecosim.orchestration.scenario.schema import load_scenario
 
 SCENARIOS = sorted((Path(__file__).resolve().parent.parent / "scenarios").glob("*.toml"))
 # Outputs limited before they leave their FMU: a bound criterion on them holds by construction.
@@ -143,7 +143,7 @@ def _comparisons():
 def test_every_report_comparison_can_fail(scenario, comp):
     """A cross-run comparison of the report ([[report.comparisons]]), evaluated as the report
     does (comparison_value, passes), fails for some recording of one of its runs."""
-    from kneecosim.orchestration.metrics import passes
+    from kneecosim.orchestration.outputs.metrics import passes
     from kneecosim.tools.report.run import comparison_value
 
     t = np.arange(0.0, scenario.stop_time + 1e-9, 0.01)

@@ -680,7 +680,7 @@ def test_ctrl_c_stops_cleanly(fault_fmus: dict[str, Path], tmp_path: Path) -> No
 def test_a_wrong_type_is_an_error_status_with_the_reason(fault_fmus: dict[str, Path]) -> None:
     """fmi2SetReal on a String variable: the loader's value-reference table knows the type, so
     the call itself returns fmi2Error and says why; the instance can still be freed."""
-    from kneecosim.orchestration.fmi import FMI_ERROR, FmiError, FmuFile, Slave
+    from kneecosim.orchestration.master.fmi import FMI_ERROR, FmiError, FmuFile, Slave
 
     fmu = FmuFile(fault_fmus["RelFault"])
     slave = Slave(fmu, "typed")

@@ -13,7 +13,7 @@ import pytest
 from scenario_runs import SCENARIOS, failed_criteria, run_case, run_named
 
 from kneecosim.orchestration.runner import run_scenario
-from kneecosim.orchestration.scenario import load_scenario
+from kneecosim.orchestration.scenario.schema import load_scenario
 
 DEG = 180.0 / math.pi
 

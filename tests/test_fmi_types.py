@@ -21,9 +21,9 @@ from fmi_types_fmus import TYPES2, TYPES3, build_types_fmus
 
 from kneecosim.cli import main
 from kneecosim.fmus.native_fmu import find_compiler
-from kneecosim.orchestration.recorder import read_results
+from kneecosim.orchestration.outputs.recorder import read_results
 from kneecosim.orchestration.runner import run_single
-from kneecosim.orchestration.scenario import scenario_from_dict
+from kneecosim.orchestration.scenario.schema import scenario_from_dict
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 

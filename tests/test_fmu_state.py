@@ -17,7 +17,7 @@ import pytest
 
 from kneecosim.fmus.build import ADAPTERS, NATIVE_SOURCES, build_fmu, build_script_fmu
 from kneecosim.fmus.native_fmu import find_compiler
-from kneecosim.orchestration.fmi import FmuFile, Slave
+from kneecosim.orchestration.master.fmi import FmuFile, Slave
 
 N_WARMUP, N_REPLAY = 5, 20
 

@@ -31,7 +31,7 @@ from kneecosim.models.parameters import (
 )
 from kneecosim.models.wearer import AAN_EMG_CHANNELS, SimulatedWearer, contribute, resist
 from kneecosim.orchestration.runner import run_single
-from kneecosim.orchestration.scenario import scenario_from_dict
+from kneecosim.orchestration.scenario.schema import scenario_from_dict
 
 TOL = 0.05  # issue 5: recovered parameters within 5 %
 ANGLE_NOISE = math.radians(0.2)  # rad rms, an optical / goniometer knee angle (chosen)

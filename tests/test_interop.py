@@ -22,9 +22,9 @@ from kneecosim.fmus.build import ADAPTERS, NATIVE_SOURCES, build_fmu
 from kneecosim.fmus.native_fmu import build_c_fmu, find_compiler
 from kneecosim.models import knee
 from kneecosim.models.parameters import FES_HEALTHY
-from kneecosim.orchestration.fmi import FmuFile, Slave
+from kneecosim.orchestration.master.fmi import FmuFile, Slave
 from kneecosim.orchestration.runner import run_single
-from kneecosim.orchestration.scenario import scenario_from_dict
+from kneecosim.orchestration.scenario.schema import scenario_from_dict
 
 needs_cc = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 
@@ -257,7 +257,7 @@ def test_fmi3_state_save_and_restore_through_the_master_layer(pd3):
 # -- kneecosim doctor ----------------------------------------------------------------------------
 def test_doctor_prints_settings_that_work(capsys):
     from kneecosim.cli import main
-    from kneecosim.orchestration.doctor import runtime_settings
+    from kneecosim.fmus.host_check import runtime_settings
 
     assert main(["doctor", "--no-host"]) == 0
     out = capsys.readouterr().out

@@ -16,10 +16,10 @@ import pytest
 
 from kneecosim.fmus.build import PACKAGE_ROOT, build_fmu
 from kneecosim.fmus.native_fmu import find_compiler
-from kneecosim.orchestration.libcosim_runner import libcosim_available, run_ssp_in_libcosim
 from kneecosim.orchestration.runner import run_single
-from kneecosim.orchestration.scenario import load_scenario, scenario_from_dict
-from kneecosim.orchestration.ssp import export_ssp, load_ssp
+from kneecosim.orchestration.scenario.schema import load_scenario, scenario_from_dict
+from kneecosim.orchestration.ssp.libcosim import libcosim_available, run_ssp_in_libcosim
+from kneecosim.orchestration.ssp.read import export_ssp, load_ssp
 
 pytestmark = pytest.mark.skipif(not libcosim_available(), reason="libcosimpy is not installed")
 

@@ -8,10 +8,11 @@ import tracemalloc
 
 import numpy as np
 
-from kneecosim.orchestration.manipulators import Overrides
-from kneecosim.orchestration.master import GaussSeidel, Jacobi, System
-from kneecosim.orchestration.recorder import Recorder
-from kneecosim.orchestration.scenario import scenario_from_dict
+from kneecosim.orchestration.master.algorithm import GaussSeidel, Jacobi
+from kneecosim.orchestration.master.manipulators import Overrides
+from kneecosim.orchestration.master.system import System
+from kneecosim.orchestration.outputs.recorder import Recorder
+from kneecosim.orchestration.scenario.schema import scenario_from_dict
 
 
 def _two_references(step_a: float, step_b: float, stop: float) -> dict:

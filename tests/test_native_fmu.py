@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 
 from kneecosim.fmus.build import PACKAGE_ROOT, build_fmu
+from kneecosim.fmus.host_check import run_in_c_host
 from kneecosim.fmus.native_fmu import find_compiler
-from kneecosim.orchestration.doctor import run_in_c_host
-from kneecosim.orchestration.fmi import FmiError, FmuFile, Slave
+from kneecosim.orchestration.master.fmi import FmiError, FmuFile, Slave
 from kneecosim.orchestration.runner import run_single
-from kneecosim.orchestration.scenario import load_scenario
+from kneecosim.orchestration.scenario.schema import load_scenario
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 

@@ -15,7 +15,7 @@ from kneecosim.fmus.build import PACKAGE_ROOT, build_fmu
 from kneecosim.fmus.native_fmu import find_compiler
 from kneecosim.fmus.native_twins import native_swaps
 from kneecosim.orchestration.runner import run_single
-from kneecosim.orchestration.scenario import load_scenario
+from kneecosim.orchestration.scenario.schema import load_scenario
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 

@@ -22,10 +22,10 @@ import pytest
 from twin_checks import assert_twins_agree, drive, random_sequence, refusal
 
 from kneecosim.fmus.build import build_fmu
+from kneecosim.fmus.host_check import run_in_c_host
 from kneecosim.fmus.native_fmu import find_compiler
 from kneecosim.fmus.native_twins import TWINS
-from kneecosim.orchestration.doctor import run_in_c_host
-from kneecosim.orchestration.fmi import FmuFile, Slave
+from kneecosim.orchestration.master.fmi import FmuFile, Slave
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 

@@ -15,9 +15,9 @@ import scipy.io
 from fmpy import read_model_description
 
 from kneecosim import cli
-from kneecosim.orchestration.output_formats import matlab_names
-from kneecosim.orchestration.plotting import draw_runs
-from kneecosim.orchestration.recorder import read_results
+from kneecosim.orchestration.outputs.formats import matlab_names
+from kneecosim.orchestration.outputs.plotting import draw_runs
+from kneecosim.orchestration.outputs.recorder import read_results
 
 SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "fes_step.toml"
 MATLAB_IDENTIFIER = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,62}$")
@@ -180,7 +180,7 @@ def test_a_legend_on_the_data_is_detected():
 def test_mat_and_parquet_keep_integers_exact_and_strings_as_text(tmp_path):
     from types import SimpleNamespace
 
-    from kneecosim.orchestration.output_formats import describe_columns, write_outputs
+    from kneecosim.orchestration.outputs.formats import describe_columns, write_outputs
 
     pq = pytest.importorskip("pyarrow.parquet", reason="pyarrow is in the [test] extra")
     data = {

@@ -18,7 +18,7 @@ from loop_checks import assert_same, run_both
 
 from kneecosim.fmus.build import PACKAGE_ROOT
 from kneecosim.orchestration.runner import run_single
-from kneecosim.orchestration.scenario import apply_overrides, load_scenario
+from kneecosim.orchestration.scenario.schema import apply_overrides, load_scenario
 
 
 def _shortened(name: str, stop: float, overrides: dict | None = None):

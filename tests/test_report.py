@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 
 from kneecosim.cli import main
-from kneecosim.orchestration.metrics import criteria_for_case
-from kneecosim.orchestration.scenario import load_scenario
+from kneecosim.orchestration.outputs.metrics import criteria_for_case
+from kneecosim.orchestration.scenario.schema import load_scenario
 
 REPO = Path(__file__).resolve().parent.parent
 ONLY = ("fes_step", "aan_passive")

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from kneecosim.orchestration.scenario import ScenarioError
+from kneecosim.orchestration.scenario.schema import ScenarioError
 from kneecosim.resources import scenarios_dir
 from kneecosim.tools.report.registry import load_registry
 from kneecosim.tools.report.run import CaseResult, ReportContext, Results, RunResult

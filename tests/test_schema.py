@@ -16,9 +16,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from kneecosim.cli import main
-from kneecosim.orchestration.format_doc import reference
-from kneecosim.orchestration.metric_schema import Criterion, Metric
-from kneecosim.orchestration.scenario import (
+from kneecosim.orchestration.scenario.format_doc import reference
+from kneecosim.orchestration.scenario.metric_tables import Criterion, Metric
+from kneecosim.orchestration.scenario.schema import (
     Scenario,
     ScenarioError,
     apply_overrides,
@@ -26,8 +26,8 @@ from kneecosim.orchestration.scenario import (
     scenario_from_dict,
     with_stop_time,
 )
-from kneecosim.orchestration.scenario_tables import Case, Component, Panel, Simulation
-from kneecosim.orchestration.sweep_schema import load_sweep
+from kneecosim.orchestration.scenario.tables import Case, Component, Panel, Simulation
+from kneecosim.orchestration.sweep.schema import load_sweep
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -231,7 +231,7 @@ def test_every_repository_scenario_and_sweep_validates():
 def test_the_format_reference_is_generated_from_the_schema():
     current = (REPO / "docs" / "scenario_format.md").read_text(encoding="utf-8")
     assert current == reference(), (
-        "docs/scenario_format.md is stale: python -m kneecosim.orchestration.format_doc "
+        "docs/scenario_format.md is stale: python -m kneecosim.orchestration.scenario.format_doc "
         "docs/scenario_format.md"
     )
     assert "`strat`" not in current and "| `band` |" in current

@@ -18,8 +18,8 @@ from fmpy.ssp.ssd import read_ssd
 from kneecosim.cli import main
 from kneecosim.fmus.build import PACKAGE_ROOT, build_fmu
 from kneecosim.orchestration.runner import run_single
-from kneecosim.orchestration.scenario import ScenarioError, load_scenario
-from kneecosim.orchestration.ssp import export_ssp, load_ssp
+from kneecosim.orchestration.scenario.schema import ScenarioError, load_scenario
+from kneecosim.orchestration.ssp.read import export_ssp, load_ssp
 
 SCENARIO = """
 connections = ["knee.phi -> muscle.phi", "knee.dphi -> muscle.dphi",

@@ -25,7 +25,7 @@ from loop_checks import assert_same, run_both
 
 from kneecosim import cli
 from kneecosim.orchestration.runner import run_single
-from kneecosim.orchestration.scenario import load_scenario
+from kneecosim.orchestration.scenario.schema import load_scenario
 
 SCENARIOS = ("fes_step", "fes_disturbance", "aan_assist", "aan_resist")
 
@@ -185,9 +185,9 @@ def test_kernel_not_used_where_it_cannot_be(kfault, tmp_path):
 def test_overrides_and_progress_same_as_python_loop(kfault, tmp_path):
     """A manipulator holding a value from t = 0.04 s on (applied before every step: the kernel
     then steps one base step per call) and the progress observer: the same rows and reports."""
-    from kneecosim.orchestration.manipulators import Overrides
-    from kneecosim.orchestration.recorder import Recorder
-    from kneecosim.orchestration.system import System
+    from kneecosim.orchestration.master.manipulators import Overrides
+    from kneecosim.orchestration.master.system import System
+    from kneecosim.orchestration.outputs.recorder import Recorder
 
     scenario = load_scenario(_fault_scenario(tmp_path, kfault, "gauss-seidel", FAULTS["none"]))
     rows, reports = {}, {}
@@ -226,7 +226,7 @@ def test_run_native_says_which_loop_stepped(resolve, fmu_dir, tmp_path, monkeypa
 def test_no_compiler_means_the_python_loop(kfault, tmp_path, monkeypatch):
     """Without a C compiler (and no kernel built yet) the run steps in the Python loop, and
     its summary says why."""
-    from kneecosim.orchestration import step_kernel_build as build
+    from kneecosim.orchestration.master import kernel_build as build
 
     monkeypatch.setattr(build, "kernel_path", lambda build_dir=None: tmp_path / "k.so")
     monkeypatch.setattr(build, "find_compiler", lambda: None)
@@ -248,7 +248,7 @@ def test_kernel_builds_where_and_with_what_the_fmus_build(tmp_path, monkeypatch)
     answers as kneecosim.fmus (with and without $KNEECOSIM_FMU_DIR, $CC)."""
     from kneecosim.fmus.build import default_build_dir
     from kneecosim.fmus.native_fmu import find_compiler
-    from kneecosim.orchestration import step_kernel_build as step_kernel
+    from kneecosim.orchestration.master import kernel_build as step_kernel
 
     for env in ({}, {"KNEECOSIM_FMU_DIR": str(tmp_path), "CC": "gcc"}):
         for key in ("KNEECOSIM_FMU_DIR", "CC"):

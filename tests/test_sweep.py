@@ -26,9 +26,9 @@ from kneecosim.models.parameters import (
     FES_HEALTHY_RELATIVE_SD,
     FES_PARAMETER_SPREAD,
 )
-from kneecosim.orchestration.recorder import read_results
-from kneecosim.orchestration.scenario import ScenarioError
-from kneecosim.orchestration.sweep import expand_cases, load_sweep
+from kneecosim.orchestration.outputs.recorder import read_results
+from kneecosim.orchestration.scenario.schema import ScenarioError
+from kneecosim.orchestration.sweep.run import expand_cases, load_sweep
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -369,7 +369,7 @@ def test_sweep_figure_has_readable_names_units_and_y_labels(tmp_path, monkeypatc
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
-    from kneecosim.orchestration.sweep_figure import plot_sweep
+    from kneecosim.orchestration.sweep.figure import plot_sweep
 
     drawn = []
     monkeypatch.setattr(Figure, "savefig", lambda self, *a, **k: drawn.append(self))

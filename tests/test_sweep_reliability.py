@@ -23,7 +23,7 @@ import pytest
 from test_crash_guard import crash_fmu  # noqa: F401 - the fixture: a C FMU that can segfault
 from test_faults import CLI
 
-from kneecosim.orchestration.sweep_cluster import worker_count
+from kneecosim.orchestration.sweep.cluster import worker_count
 
 BASE = """
 record = ["good.y", "bad.y"]

@@ -1,6 +1,7 @@
 """Differential checks of a native twin against its Python FMU (issue 16).
 
-Both FMUs are driven through the same FMI calls (kneecosim.orchestration.fmi: real FMUs through
+Both FMUs are driven through the same FMI calls (kneecosim.orchestration.master.fmi: real FMUs
+through
 fmpy): the same parameters, the same input sequence (random sequences included), the same steps;
 every output is read after every step. ``refusal`` runs a parameter set to its first failure and
 returns the logged reason, so the tests can check that both refuse the same things the same way.
@@ -15,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from kneecosim.orchestration.fmi import FmiError, FmuFile, Slave
+from kneecosim.orchestration.master.fmi import FmiError, FmuFile, Slave
 
 Inputs = Callable[[int, float], dict[str, Any]]  # step index, time -> input values
 

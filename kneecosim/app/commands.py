@@ -25,8 +25,8 @@ from kneecosim.app.options import (
 from kneecosim.app.progress import build_progress
 from kneecosim.app.resolve import check_build_dir, fmu_resolver, known_fmus
 from kneecosim.errors import EXIT_FAILED, EXIT_OK, UsageError, reported
-from kneecosim.orchestration.run_folder import release_output_folder
-from kneecosim.orchestration.scenario import apply_overrides
+from kneecosim.orchestration.outputs.run_folder import release_output_folder
+from kneecosim.orchestration.scenario.schema import apply_overrides
 
 #: Run statuses that are no failure (see kneecosim.orchestration.runner.ENDED_NORMALLY).
 ENDED_NORMALLY = ("ok", "terminated")
@@ -126,7 +126,7 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
 
 def add_output_arguments(parser: argparse.ArgumentParser) -> None:
     """``--format csv|mat|parquet`` and ``--figure-format svg|pdf`` (see ``output_formats``)."""
-    from kneecosim.orchestration.output_formats import FIGURE_FORMATS, FORMATS
+    from kneecosim.orchestration.outputs.formats import FIGURE_FORMATS, FORMATS
 
     parser.add_argument(
         "--format",
@@ -172,14 +172,14 @@ def _print_outcome(summary: dict[str, Any], name: str, out: Path, debug: bool) -
 def _cmd_run(args: argparse.Namespace) -> int:
     """``kneecosim run``, in a supervised child process (see ``crash_guard``): a crashing
     native FMU ends the child, not the command, which then reports the crash (exit 1)."""
-    from kneecosim.orchestration.crash_guard import supervise
+    from kneecosim.orchestration.guard.crash_guard import supervise
 
     debug = getattr(args, "debug", False)
     return supervise(lambda: reported(lambda: _run(args), debug))
 
 
 def _run(args: argparse.Namespace) -> int:
-    from kneecosim.orchestration.output_formats import OutputFormatError, check_formats
+    from kneecosim.orchestration.outputs.formats import OutputFormatError, check_formats
     from kneecosim.orchestration.runner import run_scenario
 
     figure_formats = tuple(dict.fromkeys(args.figure_format or []))
@@ -260,7 +260,7 @@ def register_run(sub: Any) -> None:
 
 # -- export-ssp ----------------------------------------------------------------------------------
 def _cmd_export(args: argparse.Namespace) -> int:
-    from kneecosim.orchestration.ssp import export_ssp
+    from kneecosim.orchestration.ssp.read import export_ssp
 
     options = RunOptions(stop_time=args.stop_time, algorithm=args.algorithm)
     scenario = with_run_options(load_any(args.scenario), options)

@@ -1,4 +1,4 @@
-"""``kneecosim doctor [FMU]``: the command; the checks are in :mod:`kneecosim.orchestration.doctor`.
+"""``kneecosim doctor [FMU]``: the command; the checks are in :mod:`kneecosim.fmus.host_check`.
 
 Without an FMU it checks the kneecosim KneeJoint plant (and its native twin KneeJointC): naming
 blocks is the app layer's business, not orchestration's.
@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from kneecosim.orchestration.doctor import (
+from kneecosim.fmus.host_check import (
     check_host_run,
     check_imports,
     check_libpython,

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from kneecosim.errors import UsageError
-from kneecosim.orchestration.scenario import (
+from kneecosim.orchestration.scenario.schema import (
     Scenario,
     ScenarioError,
     load_scenario,
@@ -27,7 +27,7 @@ ALGORITHMS = ("gauss-seidel", "jacobi")
 
 
 def _load_ssp(path: Path) -> Scenario:
-    from kneecosim.orchestration.ssp import load_ssp
+    from kneecosim.orchestration.ssp.read import load_ssp
 
     return load_ssp(path)
 
@@ -284,7 +284,7 @@ def _fmu_reference(fmu: Any) -> str:
 
 def load_params_file(path: Path, scenario: Scenario) -> dict[str, Any]:
     """``--params FILE``: start values for components of ``scenario`` (see params_file)."""
-    from kneecosim.orchestration.params_file import load_params_file as load
+    from kneecosim.orchestration.scenario.params_file import load_params_file as load
 
     return load(path, scenario)
 
@@ -305,7 +305,7 @@ def make_output_folder(out: Path) -> None:
 def claim_output_folder(out: Path) -> None:
     """Lock ``out`` for this run (a second run into it: exit 2) and remove what an earlier run
     left there, so that none of it passes for this run's outputs."""
-    from kneecosim.orchestration.run_folder import (
+    from kneecosim.orchestration.outputs.run_folder import (
         FolderInUse,
         clear_previous_outputs,
         lock_output_folder,

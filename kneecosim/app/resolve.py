@@ -10,7 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from kneecosim.errors import UsageError
-from kneecosim.orchestration.scenario import ScenarioError
+from kneecosim.orchestration.scenario.schema import ScenarioError
 
 
 def fmu_resolver(

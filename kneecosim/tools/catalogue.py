@@ -92,7 +92,7 @@ def fmu_variables(path: Path) -> tuple[dict[str, Any], list[VariableInfo]]:
     """(header, variables) of an FMU, read from its modelDescription.xml with fmpy."""
     from fmpy import read_model_description
 
-    from kneecosim.orchestration.safe_archive import check_archive
+    from kneecosim.orchestration.guard.safe_archive import check_archive
 
     check_archive(path)  # bounded before fmpy inflates modelDescription.xml
     md = read_model_description(str(path))
@@ -152,7 +152,7 @@ def format_fmu(header: dict[str, Any], variables: list[VariableInfo]) -> str:
 # -- info: scenarios ---------------------------------------------------------------------------
 def scenario_info(path: Path) -> dict[str, Any]:
     """A scenario's settings, components, connections, recorded variables and cases."""
-    from kneecosim.orchestration.scenario import load_scenario
+    from kneecosim.orchestration.scenario.schema import load_scenario
 
     sc = load_scenario(path)
     return {

@@ -84,7 +84,7 @@ def cycle(
     """One cycle of ``fmu`` in ``host`` (a new process), using ``folder`` for its files."""
     folder.mkdir(parents=True, exist_ok=True)
     if host == "c":
-        from kneecosim.orchestration.doctor import run_in_c_host
+        from kneecosim.fmus.host_check import run_in_c_host
 
         unpack = folder / "unpacked"
         return run_in_c_host(fmu, 1.0, default_step(fmu), None, None, {}, build_dir, unpack)
@@ -109,7 +109,7 @@ def run_cycles(
     fmus = list(fmus)
     tallies = {fmu.stem: Tally() for fmu in fmus}
     if host == "c":  # compile each C host once, before cycles run side by side
-        from kneecosim.orchestration.doctor import host_executable
+        from kneecosim.fmus.host_check import host_executable
 
         for version in {fmpy.read_model_description(str(f)).fmiVersion for f in fmus}:
             host_executable(build_dir, version)

@@ -16,10 +16,11 @@ from typing import Any
 
 import numpy as np
 
-from kneecosim.orchestration.fmi import FMI2_TRUE
-from kneecosim.orchestration.master import FmuResolver, System
-from kneecosim.orchestration.recorder import Recorder
-from kneecosim.orchestration.scenario import apply_overrides, load_scenario
+from kneecosim.orchestration.master.fmi import FMI2_TRUE
+from kneecosim.orchestration.master.loading import FmuResolver
+from kneecosim.orchestration.master.system import System
+from kneecosim.orchestration.outputs.recorder import Recorder
+from kneecosim.orchestration.scenario.schema import apply_overrides, load_scenario
 
 #: Start values that make the FES controller report its MPC solve wall time (off by default so
 #: that results are repeatable).

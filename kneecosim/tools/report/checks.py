@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from kneecosim.orchestration.metrics import passes
+from kneecosim.orchestration.outputs.metrics import passes
 
 
 @dataclass

@@ -19,7 +19,7 @@ def experiment_figure(exp: Experiment, ctx: ReportContext, out: Path) -> tuple[P
             target.write_bytes(Path(path).read_bytes())
             return target, ""
         return None, f"no figure: {run.error or run.summary.get('message', 'run failed')}"
-    from kneecosim.orchestration.plotting import plot_runs  # matplotlib: only when drawing
+    from kneecosim.orchestration.outputs.plotting import plot_runs  # matplotlib: only when drawing
 
     runs = []
     for name in exp.figure:

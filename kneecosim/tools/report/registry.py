@@ -11,8 +11,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from kneecosim.orchestration.report_schema import Comparison, ReportExperiment, ReportRun
-from kneecosim.orchestration.scenario import Scenario, ScenarioError, load_scenario
+from kneecosim.orchestration.scenario.report_tables import Comparison, ReportExperiment, ReportRun
+from kneecosim.orchestration.scenario.schema import Scenario, ScenarioError, load_scenario
 
 
 @dataclass(frozen=True)

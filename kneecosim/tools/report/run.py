@@ -2,7 +2,7 @@
 
 The criteria of a run are the ones ``run_scenario`` evaluated (the same evaluator as ``kneecosim
 run``); the comparisons of an experiment are its scenario's ``[[report.comparisons]]``, bounds
-checked by the same :func:`kneecosim.orchestration.metrics.passes`.
+checked by the same :func:`kneecosim.orchestration.outputs.metrics.passes`.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ class CaseResult:
 
     def data(self) -> dict[str, np.ndarray]:
         if self._data is None:
-            from kneecosim.orchestration.recorder import read_results
+            from kneecosim.orchestration.outputs.recorder import read_results
 
             self._data = read_results(self.folder / "results.csv")
         return self._data
@@ -96,7 +96,7 @@ class ReportContext:
 def execute_run(spec: RunSpec, ctx: ReportContext, out: Path, figure: bool) -> RunResult:
     """One ``run_scenario`` call; a failure is recorded, never raised."""
     from kneecosim.orchestration.runner import run_scenario
-    from kneecosim.orchestration.scenario import apply_overrides, load_scenario
+    from kneecosim.orchestration.scenario.schema import apply_overrides, load_scenario
 
     folder = out / "runs" / spec.name
     t0 = time.perf_counter()
@@ -330,7 +330,7 @@ def run_report(
 
 
 def _components(path: Path) -> list[Any]:
-    from kneecosim.orchestration.scenario import load_scenario
+    from kneecosim.orchestration.scenario.schema import load_scenario
 
     return list(load_scenario(path).components.values())
 

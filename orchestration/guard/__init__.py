@@ -1,0 +1,1 @@
+"""Guards around a run: the crash guard, the watchdog, bounded archives and documented limits."""

@@ -1,0 +1,1 @@
+"""The co-simulation master: FMUs loaded, wired, initialised and stepped (libcosim's execution)."""

@@ -1,0 +1,1 @@
+"""Run outputs: the recorder, result file formats, metrics, figures and the --out folder."""

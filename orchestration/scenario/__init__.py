@@ -1,0 +1,1 @@
+"""User-written files: the scenario, metric, report and --params schemas, and their reference."""

@@ -1,0 +1,1 @@
+"""SSP 1.0 packages: reading, writing, and running one in libcosim."""

@@ -1,0 +1,1 @@
+"""Parameter sweeps: many independent runs of one scenario on Dask."""
