@@ -269,6 +269,8 @@ def sweep(
     build_dir: str | Path | None = None,
     progress: bool = False,
     figure: bool = True,
+    samples: int | None = None,
+    native: bool | None = None,
 ) -> Any:
     """Run (or resume) a parameter sweep; returns its ``SweepReport``.
 
@@ -286,8 +288,14 @@ def sweep(
     build_dir : str or Path, optional
         Where the kneecosim FMUs are built.
     progress, figure : bool
-        Show a progress bar; draw the sweep figure.
+        Show a progress bar; draw the sweep figure (sensitivity.png for a Sobol or Morris
+        sweep).
+    samples : int, optional
+        Replace the file's ``samples`` (random draws, or a Sobol / Morris design's base samples).
+    native : bool, optional
+        Run every block that has a native C twin as that twin (default: the file's ``native``).
     """
+    from kneecosim.app.native import native_scenario
     from kneecosim.orchestration.sweep.run import run_sweep
 
     path = Path(sweep)
@@ -299,7 +307,16 @@ def sweep(
         path = shipped_sweeps().get(str(sweep), path)
     resolve = fmu_resolver(Path(build_dir) if build_dir is not None else None)
     return run_sweep(
-        path, resolve, out, scheduler=scheduler, workers=workers, progress=progress, figure=figure
+        path,
+        resolve,
+        out,
+        scheduler=scheduler,
+        workers=workers,
+        progress=progress,
+        figure=figure,
+        samples=samples,
+        native=native,
+        native_swap=lambda scenario: native_scenario(scenario)[0],
     )
 
 

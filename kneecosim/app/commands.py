@@ -300,6 +300,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 0:
         raise UsageError("--workers must be 0 (no Dask: one run after another) or more")
+    if args.samples is not None and args.samples < 1:
+        raise UsageError("--samples must be 1 or more")
     report = sweep(
         args.sweep,
         args.out,
@@ -307,12 +309,16 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         workers=args.workers,
         build_dir=args.build_dir,
         progress=not args.quiet,
+        samples=args.samples,
+        native=True if args.native else None,
     )
     print(
         f"{report.name}: {report.runs} runs, {report.ok} ok, {report.failed} failed, "
         f"{report.pending} not finished ({report.skipped} kept from before); "
         f"results in {report.out}"
     )
+    if report.sensitivity is not None:
+        print(f"{report.name}: sensitivity indices in {report.sensitivity}")
     return EXIT_OK if report.pending == 0 and not report.interrupted else EXIT_FAILED
 
 
@@ -336,5 +342,17 @@ def register_sweep(sub: Any) -> None:
         help="local worker processes (default: all cores; 0: no Dask, one run after another)",
     )
     p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")
+    p.add_argument(
+        "--samples",
+        type=int,
+        default=None,
+        metavar="N",
+        help="replace the file's samples (random draws, or a sobol / morris design's base samples)",
+    )
+    p.add_argument(
+        "--native",
+        action="store_true",
+        help="run every block that has a native C twin as that twin (as native = true does)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_sweep)

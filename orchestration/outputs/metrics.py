@@ -82,6 +82,17 @@ def settling_time(spec: Metric, data: Arrays) -> float:
     return float(t[last + 1] - t0)
 
 
+def settling_time_final(spec: Metric, data: Arrays) -> float:
+    """Time after ``start`` from which the signal stays within ``band`` of its final value (the
+    control textbook's settling time: finite even where a steady-state error remains)."""
+    t, y, _ = _signals(spec, data)
+    outside = np.nonzero(np.abs(y - y[-1]) > spec.band)[0]
+    t0 = float(t[0]) if spec.start is None else spec.start
+    if outside.size == 0:
+        return 0.0
+    return float(t[outside[-1] + 1] - t0)
+
+
 def overshoot(spec: Metric, data: Arrays) -> float:
     """Largest excursion past the final reference, in the direction of the move (>= 0)."""
     t, y, ref = _signals(spec, data)
@@ -185,6 +196,7 @@ def ripple(spec: Metric, data: Arrays) -> float:
 
 KINDS: dict[str, Callable[[Metric, Arrays], float]] = {
     "settling_time": settling_time,
+    "settling_time_final": settling_time_final,
     "overshoot": overshoot,
     "rms_error": rms_error,
     "max_abs_error": max_abs_error,

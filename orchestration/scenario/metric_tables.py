@@ -18,6 +18,7 @@ from kneecosim.orchestration.scenario.base import FileModel, Positive, Real, Var
 KIND_KEYS: dict[str, tuple[set[str], set[str]]] = {
     # kind: (required, also allowed)
     "settling_time": ({"ref", "band"}, set()),
+    "settling_time_final": ({"band"}, set()),
     "overshoot": ({"ref"}, set()),
     "rms_error": ({"ref"}, set()),
     "max_abs_error": ({"ref"}, set()),
@@ -37,6 +38,7 @@ KIND_KEYS: dict[str, tuple[set[str], set[str]]] = {
 }
 MetricKind = Literal[
     "settling_time",
+    "settling_time_final",
     "overshoot",
     "rms_error",
     "max_abs_error",

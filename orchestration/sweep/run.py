@@ -79,6 +79,11 @@ from kneecosim.orchestration.sweep.figure import plot_sweep
 from kneecosim.orchestration.sweep.files import fmu_variables, prepare_fmus, write_manifest
 from kneecosim.orchestration.sweep.schema import SweepSpec, expand_cases, load_sweep
 from kneecosim.orchestration.sweep.schema import cell as _cell
+from kneecosim.orchestration.sweep.sensitivity import (
+    analyse,
+    plot_sensitivity,
+    write_sensitivity,
+)
 from kneecosim.orchestration.sweep.tasks import (
     CaseTask,
     _csv_text,
@@ -102,6 +107,7 @@ class SweepReport:
     interrupted: bool
     figure: Path | None
     records: dict[str, dict[str, Any]]
+    sensitivity: Path | None = None  # sensitivity.json of a sobol / morris sweep
 
 
 def _centers(
@@ -169,14 +175,24 @@ def run_sweep(
     workers: int | None = None,
     progress: bool = False,
     figure: bool = True,
+    samples: int | None = None,
+    native: bool | None = None,
+    native_swap: Callable[[Scenario], Scenario] | None = None,
 ) -> SweepReport:
     """Run (or resume) a sweep into ``out``; see the module docstring for the files written.
 
     ``resolve_fmu`` turns an FMU name of the base scenario into a file (the app layer's
-    resolver builds kneecosim FMUs; see :func:`kneecosim.sweep`).
+    resolver builds kneecosim FMUs; see :func:`kneecosim.sweep`). ``samples`` replaces the
+    file's sample count; ``native`` (default: the file's ``native``) runs the base through
+    ``native_swap``, which puts each block's native twin in place of its FMU.
     """
-    spec = load_sweep(sweep_file)
+    spec = load_sweep(sweep_file, samples)
     base = load_scenario(spec.base)
+    native = spec.sweep.native if native is None else native
+    if native:
+        if native_swap is None:
+            raise ScenarioError(f"{spec.path}: native = true needs the twins' resolver")
+        base = native_swap(base)
     # A sweep makes its own cases: it runs the base's components as written (the paper-law
     # default), not the base's [[cases]], and only the criteria that are not case-specific.
     base = base.model_copy(update={"cases": [], "criteria": criteria_for_case(base.criteria, None)})
@@ -222,6 +238,13 @@ def run_sweep(
                 f"{spec.path}: figure.{key}: no metric {', '.join(unknown)} "
                 f"(metrics: {', '.join(metric_columns)})"
             )
+    outputs = list(spec.sensitivity.outputs or metric_columns)
+    unknown = [m for m in outputs if m not in metric_columns]
+    if unknown:
+        raise ScenarioError(
+            f"{spec.path}: sensitivity.outputs: no metric {', '.join(unknown)} "
+            f"(metrics: {', '.join(metric_columns)})"
+        )
     signal, scale, ylabel, reference = _figure_signal(spec, base)
     for name in (signal, reference):
         instance, _, var = (name or "").partition(".")
@@ -240,7 +263,7 @@ def run_sweep(
         sc = apply_overrides(base, spec.fixed, where=f"{spec.path}: set")
         sc = apply_overrides(sc, case.values, where=f"{spec.path}: run {case.run_id}")
         sc = sc.renamed(f"{spec.name}/{case.run_id}")
-        print_ = fingerprint(base_text, sc, spec)
+        print_ = fingerprint(base_text, sc, spec, native)
         run_dir = runs_dir / case.run_id
         done = _finished(run_dir, print_)
         if done is not None:
@@ -259,6 +282,7 @@ def run_sweep(
                 spec.metrics,
                 bool(base.criteria),
                 spec.isolation,
+                spec.keep_results,
             )
         )
     write_manifest(out, spec, cases, paths)
@@ -299,8 +323,14 @@ def run_sweep(
     _write_atomic(out / "timing.csv", _csv_text(timing_header, timing))
     status = [r[header.index("status")] for r in rows]
     lost = sum(1 for r in records.values() if r.get("persisted") is False)
-    figure_path = None
-    if figure and signal is not None:
+    figure_path = sensitivity_path = None
+    if spec.method != "random" and "pending" not in status:
+        sensitivity_path = out / "sensitivity.json"
+        result = analyse(spec, centers, cases, header, rows, outputs)
+        write_sensitivity(sensitivity_path, result)
+        if figure:
+            figure_path = plot_sensitivity(out / "sensitivity.png", result, spec.figure.labels)
+    if figure and signal is not None and spec.keep_results:
         figure_path = plot_sweep(
             out / "sweep.png",
             out / "runs",
@@ -328,4 +358,5 @@ def run_sweep(
         interrupted=not completed,
         figure=figure_path,
         records=records,
+        sensitivity=sensitivity_path,
     )

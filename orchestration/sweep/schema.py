@@ -127,6 +127,29 @@ class SweepTable(FileModel):
     output_interval: Positive | None = None
     set: dict[VariableRef, Value] = Field(default_factory=dict, description="fixed overrides")
     isolation: Literal["worker", "process"] = "worker"
+    method: Literal["random", "sobol", "morris"] = Field(
+        "random",
+        description="random: independent draws; sobol: Saltelli sampling and Sobol' indices; "
+        "morris: Morris trajectories and elementary effects (SALib)",
+    )
+    native: bool = Field(False, description="run every block that has one as its native C twin")
+    results: bool | None = Field(
+        None,
+        description="keep each run's results file (default: yes for random, no for sobol and "
+        "morris, whose thousands of runs need only their metrics)",
+    )
+
+
+class SensitivityTable(FileModel):
+    """``[sensitivity]``: the settings of a ``method = "sobol"`` or ``"morris"`` sweep."""
+
+    outputs: list[str] | None = Field(
+        None, min_length=1, description="metrics analysed (default: all the sweep's metrics)"
+    )
+    second_order: bool = Field(True, description="sobol: the second-order indices S2 too")
+    levels: int = Field(4, ge=2, le=100, description="morris: grid levels of each trajectory")
+    resamples: int = Field(100, ge=10, le=100_000, description="bootstrap resamples (conf)")
+    confidence: float = Field(0.95, gt=0, lt=1, description="level of the confidence intervals")
 
 
 class SweepFigure(FileModel):
@@ -160,6 +183,7 @@ class SweepSpec(FileModel):
     parameters: list[SweepParameter] = Field(default_factory=list)
     metrics: list[Metric] = Field(default_factory=list)
     figure: SweepFigure = Field(default_factory=SweepFigure)
+    sensitivity: SensitivityTable = Field(default_factory=SensitivityTable)
 
     _path: Path = PrivateAttr(Path("sweep.toml"))
 
@@ -177,7 +201,11 @@ class SweepSpec(FileModel):
                 raise fail("sweep.samples: samples = N is needed with random parameters")
             if self.sweep.seed is None:
                 raise fail("sweep.seed: seed = N (an integer >= 0) is needed")
-        runs = self.samples
+        if self.method != "random":
+            from kneecosim.orchestration.sweep.sensitivity import check_design
+
+            check_design(self)
+        runs = self.design_rows
         for p in self.parameters:
             runs *= max(1, len(p.points))
         if runs > MAX_RUNS:
@@ -213,6 +241,11 @@ class SweepSpec(FileModel):
         return 0 if self.sweep.seed is None else self.sweep.seed
 
     @property
+    def sampled(self) -> list[str]:
+        """The random parameters, in the file's order (the columns of a sample design)."""
+        return [p.name for p in self.parameters if p.random]
+
+    @property
     def fixed(self) -> dict[str, Any]:
         return dict(self.sweep.set)
 
@@ -228,11 +261,36 @@ class SweepSpec(FileModel):
     def isolation(self) -> str:
         return self.sweep.isolation
 
+    @property
+    def method(self) -> str:
+        return self.sweep.method
 
-def load_sweep(path: str | Path) -> SweepSpec:
-    """Read and check a sweep file (its parameters are checked against the FMUs later)."""
+    @property
+    def keep_results(self) -> bool:
+        return self.method == "random" if self.sweep.results is None else self.sweep.results
+
+    @property
+    def design_rows(self) -> int:
+        """Points of the sample design: ``samples`` draws, or the rows of a Saltelli or Morris
+        design of ``samples`` base samples (each run with every grid point)."""
+        if self.method == "random":
+            return self.samples
+        from kneecosim.orchestration.sweep.sensitivity import design_size
+
+        return design_size(self)
+
+
+def load_sweep(path: str | Path, samples: int | None = None) -> SweepSpec:
+    """Read and check a sweep file (its parameters are checked against the FMUs later);
+    ``samples`` replaces the file's ``[sweep] samples`` (``--samples N``)."""
     path = Path(path).resolve()
     data = read_toml(path, "sweep")
+    if samples is not None:
+        table = data.get("sweep")
+        if isinstance(table, dict):
+            if table.get("samples") is None:
+                raise ScenarioError(f"{path}: --samples {samples}: this sweep draws no samples")
+            data = {**data, "sweep": {**table, "samples": samples}}
     return validate(SweepSpec, data, str(path), path=path)
 
 
@@ -281,18 +339,25 @@ def cell(value: Any) -> str:
 
 def expand_cases(spec: SweepSpec, centers: dict[str, float | None]) -> list[SweepCase]:
     """Every sample x every grid point, with run ids that sort in that order."""
-    drawn = {
-        p.name: draw(p, centers.get(p.name), spec.samples, spec.seed)
-        for p in spec.parameters
-        if p.random
-    }
+    if spec.method == "random":
+        drawn = {
+            p.name: draw(p, centers.get(p.name), spec.samples, spec.seed)
+            for p in spec.parameters
+            if p.random
+        }
+    else:
+        from kneecosim.orchestration.sweep.sensitivity import design
+
+        matrix = design(spec, centers)
+        drawn = {name: matrix[:, j].tolist() for j, name in enumerate(spec.sampled)}
+    rows = spec.design_rows
     grid: list[dict[str, Any]] = [{}]
     for axis in (p for p in spec.parameters if not p.random):
         grid = [{**point, axis.name: v} for point in grid for v in axis.points]
-    width = max(4, len(str(spec.samples - 1)))
+    width = max(4, len(str(rows - 1)))
     gwidth = len(str(len(grid) - 1))
     cases = []
-    for s in range(spec.samples):
+    for s in range(rows):
         for g, point in enumerate(grid):
             run_id = f"{s:0{width}d}" + (f"-{g:0{gwidth}d}" if len(grid) > 1 else "")
             values = {

@@ -56,6 +56,7 @@ class CaseTask:
     extra_metrics: list[Metric]
     has_criteria: bool
     isolation: str
+    keep_results: bool = True  # the run's results file (else summary.json only)
 
 
 def _no_resolver(name: str) -> Path:
@@ -78,7 +79,8 @@ def _execute(task: CaseTask, folder: Path) -> dict[str, Any]:
     summary: dict[str, Any]
     metrics: dict[str, Any] = {}
     try:
-        summary, data = run_single(task.scenario, folder, _no_resolver)
+        where = folder if task.keep_results else None
+        summary, data = run_single(task.scenario, where, _no_resolver)
         if summary["status"] == "ok":
             metrics = dict(summary.get("metrics", {}))
             if task.extra_metrics:
@@ -173,15 +175,18 @@ def _child_main(argv: list[str]) -> int:
     os._exit(0)
 
 
-def fingerprint(base_text: str, scenario: Scenario, spec: SweepSpec) -> str:
-    """What makes a finished run reusable: the base file, its overrides, the sweep settings."""
-    content = {
+def fingerprint(base_text: str, scenario: Scenario, spec: SweepSpec, native: bool = False) -> str:
+    """What makes a finished run reusable: the base file, its overrides, the sweep settings
+    (and the native twins, when they run)."""
+    content: dict[str, Any] = {
         "base": hashlib.sha256(base_text.encode()).hexdigest(),
         "parameters": {c.name: c.parameters for c in scenario.components.values()},
         "stop_time": scenario.stop_time,
         "output_interval": scenario.output_interval,
         "metrics": [m.model_dump(exclude_none=True) for m in spec.metrics],
     }
+    if native:
+        content["native"] = sorted(Path(c.fmu).name for c in scenario.components.values())
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]
 
 

@@ -40,7 +40,9 @@ def _cmd_report(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(f"report: {text}", file=sys.stderr, flush=True)
 
-    summary = run_report(out, only, args.build_dir, args.scenarios, args.bench_repeat, log)
+    summary = run_report(
+        out, only, args.build_dir, args.scenarios, args.bench_repeat, log, args.sensitivity
+    )
     n = len(summary["checks"])
     print(
         f"report: {summary['passed']} of {n} criteria pass, {len(summary['failed'])} fail, "
@@ -74,6 +76,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=int,
         default=3,
         help="best of N for the master-overhead measurement (default 3)",
+    )
+    p.add_argument(
+        "--sensitivity",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="a sensitivity sweep's output folder (its sensitivity.json): a section of indices "
+        "(repeatable)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=_cmd_report)

@@ -147,6 +147,7 @@ def render(
     build_time: float,
     fmus: list[str],
     load_at_start: tuple[float, ...],
+    sensitivity: list[dict[str, Any]] = (),
 ) -> str:
     """The whole self-contained index.html."""
     checks = [c for s in sections for c in s["checks"]]
@@ -180,4 +181,5 @@ def render(
         fibre_table=fibre_length_report(),
         software=software_versions(),
         timing=timing,
+        sensitivity=list(sensitivity),
     )

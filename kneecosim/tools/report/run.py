@@ -247,13 +247,16 @@ def run_report(
     scenarios: Path | None = None,
     bench_repeat: int = 3,
     log: Callable[[str], None] = lambda s: None,
+    sensitivity: list[Path] = (),
 ) -> dict[str, Any]:
-    """Run the selected experiments (all by default), write index.html and report.json."""
+    """Run the selected experiments (all by default), write index.html and report.json;
+    ``sensitivity``: sweep folders whose sensitivity.json gets a section each."""
     from kneecosim.app.resolve import fmu_resolver
     from kneecosim.resources import scenarios_dir
     from kneecosim.tools.report.analysis import analyse
     from kneecosim.tools.report.figures import experiment_figure
     from kneecosim.tools.report.render import render
+    from kneecosim.tools.report.sensitivity import sensitivity_section
 
     t_start, started, load_at_start = time.perf_counter(), datetime.now(UTC), None
     load_at_start = os.getloadavg()
@@ -313,7 +316,8 @@ def run_report(
             }
         )
     total = time.perf_counter() - t_start
-    page = render(sections, ctx, started, total, build_time, fmus, load_at_start)
+    extra = [sensitivity_section(Path(folder)) for folder in sensitivity]
+    page = render(sections, ctx, started, total, build_time, fmus, load_at_start, extra)
     (out / "index.html").write_text(page, encoding="utf-8")
     table = report_json(sections)
     (out / "report.json").write_text(json.dumps(table, indent=1) + "\n", encoding="utf-8")
