@@ -19,8 +19,6 @@ import sys
 from collections.abc import Iterable
 from pathlib import Path
 
-import pythonfmu
-
 from kneecosim.fmus.native_twins import TWINS, build_twin_fmu
 
 #: The repository root in a source checkout (scenarios/ live there); FMU sources are read
@@ -127,6 +125,8 @@ def source_hash(fmi_version: str = "2.0") -> str:
 
 
 def _source_hash(fmi_version: str) -> str:
+    import pythonfmu
+
     from kneecosim.fmus.python_fmu import (
         _native_bytes,
         bundled_sources,
@@ -160,7 +160,8 @@ def build_fmu(
     from kneecosim.fmus.python_fmu import build_python_fmu
 
     fmi_version = "3.0" if str(fmi_version).startswith("3") else "2.0"
-    cls = adapter_class(name)
+    if name not in ADAPTERS:
+        adapter_class(name)  # the KeyError naming the known FMUs
     build_dir = Path(build_dir or default_build_dir())
     fmu_path = fmu_path_for(name, build_dir, fmi_version)
     fmu_path.parent.mkdir(parents=True, exist_ok=True)
@@ -168,6 +169,7 @@ def build_fmu(
     wanted = source_hash(fmi_version)
     if not force and fmu_path.exists() and stamp.exists() and stamp.read_text() == wanted:
         return fmu_path
+    cls = adapter_class(name)  # imported only to build: an up-to-date FMU needs no models
     if name in TWINS or name in NATIVE_SOURCES:
         build_twin_fmu(name, cls, fmu_path, fmi_version)
     else:

@@ -15,22 +15,56 @@ import threading
 from typing import Any, NoReturn
 
 from kneecosim import __version__
-from kneecosim.app.commands import (
-    register_build,
-    register_export_ssp,
-    register_run,
-    register_sweep,
-)
 from kneecosim.errors import EXIT_USAGE, reported
 
-#: Modules that add sub-commands with ``register(subparsers)``.
-COMMAND_MODULES: list[str] = [
-    "kneecosim.app.doctor",
-    "kneecosim.tools.geometry",
-    "kneecosim.tools.report",
-    "kneecosim.tools.identify",
-    "kneecosim.tools.catalogue",
-]
+#: Every sub-command: ``module:function`` that registers it, and its one-line help. ``kneecosim
+#: --help`` (and a mistyped command) shows these lines without importing any command's module;
+#: the command given is registered by its own function alone, so that ``kneecosim list`` does
+#: not import what ``kneecosim run`` needs (the schema, numpy, the FMU runtime). The lines are
+#: the registered parsers' own (tests/test_startup.py checks them).
+COMMANDS: dict[str, tuple[str, str]] = {
+    "build": (
+        "kneecosim.app.commands:register_build",
+        "build the kneecosim FMUs (only those out of date)",
+    ),
+    "run": ("kneecosim.app.commands:register_run", "run a co-simulation scenario"),
+    "export-ssp": (
+        "kneecosim.app.commands:register_export_ssp",
+        "write a scenario as an SSP 1.0 package (SystemStructure.ssd + FMUs)",
+    ),
+    "sweep": (
+        "kneecosim.app.commands:register_sweep",
+        "run many co-simulations of a scenario with varied parameters (Dask)",
+    ),
+    "doctor": (
+        "kneecosim.app.doctor:register",
+        "check that an FMU runs in a host that is not Python (empty environment)",
+    ),
+    "geometry": (
+        "kneecosim.tools.geometry:register",
+        "refit the knee muscle geometry from an OpenSim model",
+    ),
+    "report": (
+        "kneecosim.tools.report:register",
+        "run every paper experiment and write DIR/index.html",
+    ),
+    "identify": (
+        "kneecosim.tools.identify:register",
+        "identify knee, orthosis or muscle parameters from measurements (docs/physics.md §6)",
+    ),
+    "list": (
+        "kneecosim.tools.catalogue:register",
+        "list the shipped scenarios and sweeps and the kneecosim FMUs",
+    ),
+    "info": (
+        "kneecosim.tools.catalogue:register",
+        "variables of an FMU, or components and connections of a scenario",
+    ),
+}
+
+#: Further modules that add sub-commands with ``register(subparsers)``, imported every time
+#: (a command listed in :data:`COMMANDS` instead is imported only when it is run).
+COMMAND_MODULES: list[str] = []
 
 
 class _Parser(argparse.ArgumentParser):
@@ -40,7 +74,14 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"kneecosim: error: {message} (see '{self.prog} --help')\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _register(sub: Any, target: str) -> None:
+    module, _, function = target.partition(":")
+    getattr(importlib.import_module(module), function)(sub)
+
+
+def build_parser(command: str | None = "*") -> argparse.ArgumentParser:
+    """The parser: every command registered (``"*"``), or only ``command`` (``None``: none),
+    the others as their help line."""
     parser = _Parser(
         prog="kneecosim", description="FMI co-simulation of knee movement restoration."
     )
@@ -49,13 +90,23 @@ def build_parser() -> argparse.ArgumentParser:
         "--debug", action="store_true", help="show the Python traceback of an internal error"
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    register_build(sub)
-    register_run(sub)
-    register_export_ssp(sub)
-    register_sweep(sub)
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
+    wanted = list(dict.fromkeys(t for n, (t, _) in COMMANDS.items() if command in ("*", n)))
+    for target in wanted:
+        _register(sub, target)
+    if command != "*":
+        for name, (_, text) in COMMANDS.items():
+            if name not in sub.choices:
+                sub.add_parser(name, help=text, add_help=False)
+        # argparse lists the commands in the order they were added: the table's order
+        sub._choices_actions.sort(key=lambda a: list(COMMANDS).index(a.dest))
     return parser
+
+
+def _command(argv: list[str]) -> str | None:
+    """The sub-command named on the line (the first word that is not an option)."""
+    return next((a for a in argv if not a.startswith("-")), None)
 
 
 def _stop_as_interrupt(signum: int, frame: Any) -> None:
@@ -82,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _parse_and_dispatch(argv: list[str], debug: bool) -> int:
-    parser = build_parser()
+    parser = build_parser(_command(argv))
     args = parser.parse_args(argv)
     args.debug = debug
     return int(args.func(args) or 0)

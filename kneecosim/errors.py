@@ -39,19 +39,22 @@ def one_line(text: object) -> str:
     return line
 
 
+def _bad_input() -> tuple[type[BaseException], ...]:
+    """UsageError, and a scenario's ScenarioError once its module is loaded (none can be raised
+    before): the schema (pydantic) is not imported for a command that reads no scenario."""
+    base = sys.modules.get("kneecosim.orchestration.scenario.errors")
+    return (UsageError,) if base is None else (UsageError, base.ScenarioError)
+
+
 def reported(command: Callable[[], int], debug: bool) -> int:
     """``command()``'s exit status; its exceptions as one-line messages and exit statuses.
 
     Bad input (:class:`UsageError`, a scenario's ``ScenarioError``) exits 2; Ctrl-C 1; anything
     else is a bug: exit 3 (``debug`` prints the traceback).
     """
-    from kneecosim.orchestration.scenario.schema import (
-        ScenarioError,  # not at import: a leaf module
-    )
-
     try:
         return command()
-    except (ScenarioError, UsageError) as exc:
+    except _bad_input() as exc:
         print(f"kneecosim: error: {one_line(exc)}", file=sys.stderr)
         if debug:
             traceback.print_exc()

@@ -26,7 +26,6 @@ from kneecosim.app.progress import build_progress
 from kneecosim.app.resolve import check_build_dir, fmu_resolver, known_fmus
 from kneecosim.errors import EXIT_FAILED, EXIT_OK, UsageError, reported
 from kneecosim.orchestration.outputs.run_folder import release_output_folder
-from kneecosim.orchestration.scenario.schema import apply_overrides
 
 #: Run statuses that are no failure (see kneecosim.orchestration.runner.ENDED_NORMALLY).
 ENDED_NORMALLY = ("ok", "terminated")
@@ -181,6 +180,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from kneecosim.orchestration.outputs.formats import OutputFormatError, check_formats
     from kneecosim.orchestration.runner import run_scenario
+    from kneecosim.orchestration.scenario.schema import apply_overrides
 
     figure_formats = tuple(dict.fromkeys(args.figure_format or []))
     try:
@@ -260,6 +260,7 @@ def register_run(sub: Any) -> None:
 
 # -- export-ssp ----------------------------------------------------------------------------------
 def _cmd_export(args: argparse.Namespace) -> int:
+    from kneecosim.orchestration.scenario.schema import apply_overrides
     from kneecosim.orchestration.ssp.read import export_ssp
 
     options = RunOptions(stop_time=args.stop_time, algorithm=args.algorithm)

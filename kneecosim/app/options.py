@@ -13,15 +13,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from kneecosim.errors import UsageError
-from kneecosim.orchestration.scenario.schema import (
-    Scenario,
-    ScenarioError,
-    load_scenario,
-    parse_override,
-)
+
+if TYPE_CHECKING:  # the schema (pydantic) is imported when a scenario is read, not for --help
+    from kneecosim.orchestration.scenario.schema import Scenario
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 
@@ -32,7 +29,13 @@ def _load_ssp(path: Path) -> Scenario:
     return load_ssp(path)
 
 
-SCENARIO_LOADERS: dict[str, Any] = {".toml": load_scenario, ".ssp": _load_ssp}
+def _load_toml(path: Path) -> Scenario:
+    from kneecosim.orchestration.scenario.schema import load_scenario
+
+    return load_scenario(path)
+
+
+SCENARIO_LOADERS: dict[str, Any] = {".toml": _load_toml, ".ssp": _load_ssp}
 
 
 def shipped_scenarios() -> dict[str, Path]:
@@ -78,6 +81,8 @@ def load_any(reference: str | Path) -> Scenario:
 
 def parse_overrides(items: list[str]) -> dict[str, Any]:
     """``--set`` items ``instance.variable=value`` -> {"instance.variable": value}."""
+    from kneecosim.orchestration.scenario.schema import parse_override
+
     overrides: dict[str, Any] = {}
     for item in items:
         instance, variable, value = parse_override(item)
@@ -228,6 +233,8 @@ def with_run_options(scenario: Scenario, options: RunOptions) -> Scenario:
         changes.update(_keep_what_is_recorded(scenario, list(options.output_variables)))
     if not changes:
         return scenario
+    from kneecosim.orchestration.scenario.schema import ScenarioError
+
     try:
         return scenario.replaced(**changes)
     except ScenarioError as exc:

@@ -10,7 +10,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 from kneecosim.errors import UsageError
-from kneecosim.orchestration.scenario.schema import ScenarioError
 
 
 def fmu_resolver(
@@ -38,6 +37,8 @@ def fmu_resolver(
 
     def resolve(name: str) -> Path:
         if name not in ADAPTERS:
+            from kneecosim.orchestration.scenario.errors import ScenarioError
+
             raise ScenarioError(
                 f"unknown FMU '{name}': not a kneecosim FMU ({', '.join(sorted(ADAPTERS))}) "
                 "and not a path to a .fmu file"

@@ -49,13 +49,38 @@ def _toml_description(path: Path, table: str) -> str:
     return str(doc.get(table, {}).get("description", ""))
 
 
+def _model_description(target: str) -> str:
+    """An adapter's ``MODEL_DESCRIPTION`` (``module:Class`` of kneecosim.fmus), read from its
+    source text: ``list`` imports none of the models (numpy, scipy) behind the adapters. An
+    adapter whose description is not a literal is imported."""
+    import ast
+    import importlib
+    import importlib.util
+
+    module, _, cls = target.partition(":")
+    spec = importlib.util.find_spec(f"kneecosim.fmus.{module}")
+    if spec is not None and spec.origin:
+        tree = ast.parse(Path(spec.origin).read_text(encoding="utf-8"))
+        for node in tree.body:
+            if isinstance(node, ast.ClassDef) and node.name == cls:
+                for item in node.body:
+                    if isinstance(item, ast.Assign) and [
+                        getattr(t, "id", None) for t in item.targets
+                    ] == ["MODEL_DESCRIPTION"]:
+                        try:
+                            return str(ast.literal_eval(item.value))
+                        except ValueError:
+                            break
+    return getattr(importlib.import_module(f"kneecosim.fmus.{module}"), cls).MODEL_DESCRIPTION
+
+
 def fmu_descriptions() -> dict[str, str]:
     """Each kneecosim FMU's description, read from its adapter (no build needed)."""
-    from kneecosim.fmus.build import ADAPTERS, NATIVE_SOURCES, adapter_class
+    from kneecosim.fmus.build import ADAPTERS, NATIVE_SOURCES
 
     out = {}
     for name in sorted(ADAPTERS):
-        text = " ".join(adapter_class(name).MODEL_DESCRIPTION.split())
+        text = " ".join(_model_description(ADAPTERS[name]).split())
         out[name] = f"Native C implementation. {text}" if name in NATIVE_SOURCES else text
     return out
 

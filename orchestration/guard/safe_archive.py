@@ -24,7 +24,7 @@ import tempfile
 import zipfile
 from pathlib import Path, PurePosixPath
 
-from kneecosim.orchestration.scenario.schema import ScenarioError
+from kneecosim.orchestration.scenario.errors import ScenarioError
 
 #: Default cap on the total uncompressed size of one archive: 1 GiB.
 DEFAULT_MAX_UNCOMPRESSED_MB = 1024

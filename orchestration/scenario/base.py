@@ -20,9 +20,7 @@ from typing import Annotated, Any
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, model_validator
 from pydantic_core import PydanticCustomError
 
-
-class ScenarioError(ValueError):
-    """A problem in a user's file or option, already phrased as one line for the user."""
+from kneecosim.orchestration.scenario.errors import ScenarioError
 
 
 class FileModel(BaseModel):
