@@ -272,6 +272,29 @@ class Slave:
             pass
         self._slave.freeInstance()  # returns nothing: no status to check
 
+    def reset(self) -> bool:
+        """Terminate and reset the instance (fmi2Reset / fmi3Reset: back to the state of a new
+        instance, every variable at its start value) to reuse it; False, leaving it as it is,
+        when it cannot be reused (freed, after an Error, or a call that fails)."""
+        if self._freed or self.worst_status > FMI_WARNING:
+            return False
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            self._slave.terminate()
+            self._slave.reset()
+        except FMICallException:
+            return False
+        self.messages.clear()
+        return True
+
+    def reused(self, fmu: FmuFile) -> None:
+        """Taken again (after :meth:`reset`) for a new system reading ``fmu``, the same file."""
+        global _NEWEST_SLAVE
+        self.fmu = fmu
+        self.messages.clear()
+        _SLAVES_BY_NAME[self.name] = _NEWEST_SLAVE = weakref.ref(self)
+
     # -- values ----------------------------------------------------------------------------
     def real_buffer(self, vrs: list[int]) -> RealBuffer:
         return RealBuffer(vrs)

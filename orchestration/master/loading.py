@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from kneecosim.orchestration.master.fmi import FmuFile, Slave, Variable
+from kneecosim.orchestration.master.instances import acquire
 from kneecosim.orchestration.master.ports import INT_RANGES, Ports
 from kneecosim.orchestration.scenario.schema import Scenario, ScenarioError
 
@@ -59,7 +60,7 @@ def load_components(
             step = comp.step if comp.step is not None else sc.step
             multiple = max(1, round(step / sc.step))
             try:
-                slave = Slave(fmu, comp.name)
+                slave = acquire(fmu, comp.name)  # new, or reused in a sweep worker
             except Exception as exc:  # noqa: BLE001 - fault boundary: foreign code instantiates
                 raise ScenarioError(
                     f"{sc.where}: component '{comp.name}': cannot instantiate {path.name}: {exc}"

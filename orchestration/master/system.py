@@ -28,6 +28,7 @@ from kneecosim.orchestration.master.algorithm import (
     read_outputs,
 )
 from kneecosim.orchestration.master.fmi import FmuFile, TerminationRequest, as_view
+from kneecosim.orchestration.master.instances import release
 from kneecosim.orchestration.master.loading import Component, FmuResolver, load_components
 from kneecosim.orchestration.master.manipulators import (
     Manipulator,
@@ -287,6 +288,6 @@ class System:
     def free(self) -> None:
         """Terminate and free every instance and remove the extracted FMUs."""
         for comp in self.components.values():
-            comp.slave.free()
+            release(comp.slave, ran=self._initialised)  # freed, or reset for reuse
         for fmu in self._files.values():
             fmu.cleanup()

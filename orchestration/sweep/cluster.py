@@ -19,9 +19,12 @@ def run_here(tasks: list[CaseTask], progress: bool, records: dict[str, dict[str,
     baseline of bench/sweep_speedup.py)."""
     from tqdm import tqdm
 
+    from kneecosim.orchestration.master.instances import reusing_instances
+
     try:
-        for task in tqdm(tasks, unit="run", desc="sweep", disable=not progress):
-            records[task.run_id] = run_case(task)
+        with reusing_instances():  # the instances the runs reuse are freed at the end
+            for task in tqdm(tasks, unit="run", desc="sweep", disable=not progress):
+                records[task.run_id] = run_case(task)
     except KeyboardInterrupt:
         return False
     return True

@@ -283,6 +283,7 @@ def run_sweep(
                 bool(base.criteria),
                 spec.isolation,
                 spec.keep_results,
+                spec.sweep.reuse,
             )
         )
     write_manifest(out, spec, cases, paths)

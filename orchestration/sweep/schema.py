@@ -133,6 +133,11 @@ class SweepTable(FileModel):
         "morris: Morris trajectories and elementary effects (SALib)",
     )
     native: bool = Field(False, description="run every block that has one as its native C twin")
+    reuse: bool = Field(
+        True,
+        description="a worker resets its FMU instances (fmi2Reset / fmi3Reset) and reuses them "
+        "for its next run instead of loading and instantiating them again",
+    )
     results: bool | None = Field(
         None,
         description="keep each run's results file (default: yes for random, no for sobol and "

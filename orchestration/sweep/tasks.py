@@ -3,6 +3,7 @@ complete), its row of runs.csv, and what makes a finished run reusable on resume
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import datetime as _dt
 import hashlib
@@ -57,6 +58,7 @@ class CaseTask:
     has_criteria: bool
     isolation: str
     keep_results: bool = True  # the run's results file (else summary.json only)
+    reuse: bool = True  # reset and reuse the worker's FMU instances between runs
 
 
 def _no_resolver(name: str) -> Path:
@@ -70,6 +72,7 @@ def _failed_row(task: CaseTask, reason: str) -> list[str]:
 
 def _execute(task: CaseTask, folder: Path) -> dict[str, Any]:
     """Run the case into ``folder`` in this process; return the summary (also written there)."""
+    from kneecosim.orchestration.master.instances import reusing_instances
     from kneecosim.orchestration.outputs.metrics import MetricError, compute_metrics
     from kneecosim.orchestration.outputs.recorder import write_summary
     from kneecosim.orchestration.runner import run_single
@@ -80,7 +83,8 @@ def _execute(task: CaseTask, folder: Path) -> dict[str, Any]:
     metrics: dict[str, Any] = {}
     try:
         where = folder if task.keep_results else None
-        summary, data = run_single(task.scenario, where, _no_resolver)
+        with reusing_instances(keep=task.reuse) if task.reuse else contextlib.nullcontext():
+            summary, data = run_single(task.scenario, where, _no_resolver)
         if summary["status"] == "ok":
             metrics = dict(summary.get("metrics", {}))
             if task.extra_metrics:
