@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from kneecosim.orchestration.guard import crash_guard
-from kneecosim.orchestration.guard.limits import plan_recording
+from kneecosim.orchestration.guard.limits import expected_rows, plan_recording
 from kneecosim.orchestration.master.loading import FmuResolver
 from kneecosim.orchestration.master.outcome import RunResult
 from kneecosim.orchestration.master.system import System
@@ -163,7 +163,9 @@ def run_single(
         check_recorded(scenario, system.recorded_names)
         keep = plan_recording(scenario, len(system.recorded_names), output_format, out_dir)
         streamed = out_dir / "results.csv" if out_dir and output_format == "csv" else None
-        recorder = Recorder(streamed, system.recorded_names, keep=keep)
+        recorder = Recorder(
+            streamed, system.recorded_names, keep=keep, expected_rows=expected_rows(scenario)
+        )
         crash_guard.announce_run(
             scenario, out_dir, recorder.names, list(system.components), streamed is not None
         )

@@ -288,6 +288,6 @@ class System:
     def free(self) -> None:
         """Terminate and free every instance and remove the extracted FMUs."""
         for comp in self.components.values():
-            release(comp.slave, ran=self._initialised)  # freed, or reset for reuse
+            release(comp.slave, ran=getattr(self, "_initialised", False))  # freed, or reset
         for fmu in self._files.values():
             fmu.cleanup()

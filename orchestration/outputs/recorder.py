@@ -17,6 +17,10 @@ from typing import Any
 import numpy as np
 
 
+#: Rows kept as Python lists before they are moved into the float array.
+_LIST_ROWS = 4096
+
+
 class RecordingError(OSError):
     """results.csv could not take another row (a full disk, a file-size limit): the run stops
     there, with the whole rows written so far."""
@@ -32,11 +36,21 @@ class Recorder:
     """
 
     def __init__(
-        self, path: Path | None, names: list[str], flush_every: int = 500, keep: bool = True
+        self,
+        path: Path | None,
+        names: list[str],
+        flush_every: int = 500,
+        keep: bool = True,
+        expected_rows: int = 0,
     ) -> None:
         self.names = ["time", *names]
         self.rows: list[list[float]] = []  # in memory when ``keep`` (see ``limits``)
-        self._blocks: list[np.ndarray] = []  # rows kept before ``rows``, as float arrays
+        # rows kept before ``rows``, as one float array grown by doubling: 8 bytes per value
+        # (at most 16 with the room not yet used) instead of a Python float and its pointer
+        self._data = np.empty((0, len(self.names)))
+        self._n = 0  # rows in _data
+        self._expected = expected_rows  # rows the run should record: the first allocation
+        self._exact: bool | None = None  # rows that need object columns (text, big integers)
         self.count = 0  # rows recorded
         self._keep = keep
         self.path = path
@@ -76,11 +90,13 @@ class Recorder:
         self.count += 1
         if self._keep:
             self.rows.append(row)
+            if len(self.rows) >= _LIST_ROWS:
+                self._flush_rows()
 
     @property
     def kept(self) -> int:
         """Rows kept in memory (0 when ``keep`` is off)."""
-        return len(self.rows) + sum(len(block) for block in self._blocks)
+        return len(self.rows) + self._n
 
     @property
     def streams(self) -> bool:
@@ -105,12 +121,29 @@ class Recorder:
         self.count += len(block)
         if self._keep:  # kept as an array (Python floats would cost ~50 ns each)
             self._flush_rows()
-            self._blocks.append(np.array(block, dtype=float))
+            self._append(np.asarray(block, dtype=float))
+
+    def _append(self, block: np.ndarray) -> None:
+        end = self._n + len(block)
+        if end > len(self._data):
+            rows = max(end, len(self._data) * 3 // 2, self._expected + 8 if not self._n else 0)
+            grown = np.empty((max(rows, 1024), len(self.names)))
+            grown[: self._n] = self._data[: self._n]
+            self._data = grown
+        self._data[self._n : end] = block
+        self._n = end
 
     def _flush_rows(self) -> None:
-        """The rows kept one by one so far, as a block (float rows only: the kernel's)."""
-        if self.rows:
-            self._blocks.append(np.array(self.rows, dtype=float))
+        """The rows kept one by one so far, into the float array (unless a row holds text or
+        an integer a float would round: those stay Python objects)."""
+        if not self.rows:
+            return
+        if self._exact is None:
+            self._exact = any(
+                isinstance(v, str) or (type(v) is int and abs(v) > 2**53) for v in self.rows[0]
+            )
+        if not self._exact:
+            self._append(np.array(self.rows, dtype=float))
             self.rows = []
 
     def close(self) -> None:
@@ -121,10 +154,11 @@ class Recorder:
     def arrays(self) -> dict[str, np.ndarray]:
         """One array per column: float, except String columns (object) and integers a float
         would round (int64 / uint64)."""
-        if self._blocks:
-            data = np.concatenate(
-                [*self._blocks, np.array(self.rows, dtype=float).reshape(-1, len(self.names))]
-            )
+        self._flush_rows()
+        if self._n:
+            data = self._data[: self._n]
+            if self.rows:  # rows of objects after float rows: cannot happen with one kind
+                data = np.concatenate([data, np.array(self.rows, dtype=float)])
             return {name: data[:, i] for i, name in enumerate(self.names)}
         if not self.rows:
             return {name: np.zeros(0) for name in self.names}
