@@ -203,9 +203,11 @@ def test_fes_patients_sweep_is_200_patients_times_two_controllers():
     assert spec.base == (ROOT / "scenarios" / "fes_step.toml").resolve()
     centers = {"knee.J": FES_HEALTHY.J, "knee.tau_g": FES_HEALTHY.tau_g}
     centers |= {"knee.B": FES_HEALTHY.B, "knee.K": FES_HEALTHY.K}
-    cases = expand_cases(spec, centers)
+    assert spec.sweep.cases == ["mpc", "pole_placement"]  # fes_step's two paper laws
+    cases = expand_cases(spec, centers, spec.sweep.cases)
     assert len(cases) == 400 and len({c.run_id for c in cases}) == 400
-    assert {c.values["controller.mode"] for c in cases} == {"mpc", "pole_placement"}
+    assert [c.case for c in cases[:2]] == ["mpc", "pole_placement"]
+    assert cases[0].values == cases[1].values  # both laws on the same patient
     # the spreads are those of models/parameters.py ([FES] Table 4, and the chosen default)
     spread = {p.name: p.options["relative_sd"] for p in spec.parameters if p.kind == "normal"}
     assert spread == {
@@ -408,3 +410,90 @@ def test_figure_labels_of_unknown_metrics_exit_2_before_any_run(tmp_path, knee_f
     with pytest.raises(ScenarioError, match="figure.labels: no metric nope"):
         run_sweep(spec, tmp_path / "out")
     assert not (tmp_path / "out" / "runs.csv").exists()
+
+
+# -- a base scenario with [[cases]] --------------------------------------------------------------
+CASES = """
+[[cases]]
+name = "stiff"
+set = { "knee.K" = 2.0 }
+
+[[cases]]
+name = "loose"
+set = { "knee.K" = 0.0 }
+
+[[criteria]]
+metric = "final_deg"
+min = 1000.0
+label = "stiff only: cannot pass"
+cases = ["stiff"]
+"""
+
+
+def cases_sweep(folder: Path, fmu: str, sweep_extra: str = "", varied: str = "knee.B") -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "knee.toml").write_text(SCENARIO.format(fmu=fmu) + CASES)
+    path = folder / "cases.toml"
+    path.write_text(
+        f'[sweep]\nbase = "knee.toml"\nsamples = 2\nseed = 5\n{sweep_extra}\n'
+        f'[[parameters]]\nname = "{varied}"\nnormal = {{ relative_sd = 0.1 }}\n'
+    )
+    return path
+
+
+def test_a_sweep_runs_every_case_of_its_base_with_the_cases_own_set_and_criteria(
+    tmp_path, knee_fmu
+):
+    out = tmp_path / "out"
+    report = run_sweep(cases_sweep(tmp_path, knee_fmu), out, workers=0, figure=False)
+    assert (report.runs, report.ok) == (4, 4)
+    rows = read_rows(out / "runs.csv")
+    assert [(r["run_id"], r["case"]) for r in rows] == [
+        ("0000-0", "stiff"),
+        ("0000-1", "loose"),
+        ("0001-0", "stiff"),
+        ("0001-1", "loose"),
+    ]
+    assert rows[0]["knee.B"] == rows[1]["knee.B"]  # both cases on the same draw
+    # the case's own set reached the FMU: the stiff knee ends elsewhere than the loose one
+    assert rows[0]["final_deg"] != rows[1]["final_deg"]
+    # the criterion naming "stiff" applies to stiff runs only (it cannot pass)
+    assert rows[0]["criteria_passed"] == rows[2]["criteria_passed"] == "false"
+    labels = {
+        r["case"]: [
+            c["label"]
+            for c in json.loads((out / "runs" / r["run_id"] / "summary.json").read_text())[
+                "criteria"
+            ]
+        ]
+        for r in rows[:2]
+    }
+    assert labels == {"stiff": ["final_deg", "stiff only: cannot pass"], "loose": ["final_deg"]}
+
+
+def test_a_sweep_runs_the_cases_it_names(tmp_path, knee_fmu):
+    spec = cases_sweep(tmp_path, knee_fmu, 'cases = ["loose"]')
+    report = run_sweep(spec, tmp_path / "out", workers=0, figure=False)
+    rows = read_rows(tmp_path / "out" / "runs.csv")
+    assert report.ok == 2 and [r["case"] for r in rows] == ["loose", "loose"]
+
+
+@pytest.mark.parametrize(
+    "extra, varied, message",
+    [
+        ('cases = ["lose"]', "knee.B", "sweep.cases: no case 'lose'"),
+        ("", "knee.K", "case 'stiff' of .* sets knee.K, which the sweep also varies"),
+        ('set = { "knee.K" = 1.0 }', "knee.B", "sets knee.K, which the sweep also varies or sets"),
+    ],
+)
+def test_sweep_cases_that_cannot_be_run_exit_2_before_any_run(
+    tmp_path, knee_fmu, extra, varied, message
+):
+    spec = cases_sweep(tmp_path, knee_fmu, extra, varied)
+    argv = ["sweep", str(spec), "--out", str(tmp_path / "out"), "--workers", "0"]
+    from kneecosim.cli import main
+
+    assert main(argv) == 2
+    with pytest.raises(ScenarioError, match=message):
+        run_sweep(spec, tmp_path / "out2", workers=0)
+    assert not (tmp_path / "out2" / "runs.csv").exists()

@@ -111,7 +111,13 @@ def write_manifest(
         "kneecosim": __version__,
         "fmus": hashes,
         "cases": [
-            {"run_id": c.run_id, "sample": c.sample, "group": c.group, "parameters": c.values}
+            {
+                "run_id": c.run_id,
+                "sample": c.sample,
+                "case": c.case,
+                "group": c.group,
+                "parameters": c.values,
+            }
             for c in cases
         ],
     }

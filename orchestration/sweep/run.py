@@ -11,6 +11,7 @@ to vary::
     stop_time = 10.0          # optional overrides of the base [simulation]
     output_interval = 0.01
     set = { "knee.phi0" = 1.5708 }        # optional fixed overrides for every run
+    cases = ["mpc", "pole_placement"]     # the base's [[cases]] to run (default: every one)
     isolation = "worker"      # "worker" (default) or "process": each run in a fresh interpreter
 
     [[parameters]]
@@ -32,11 +33,13 @@ to vary::
     reference = "reference.phi_ref"
     percentiles = [5, 95]
 
-Every random sample is combined with every point of the grid (the product of all ``values`` and
-``grid`` parameters), so a listed parameter such as a controller mode compares its values on the
-same virtual patients. Draws are made up front in the client, one random stream per parameter
-(seeded by the sweep seed and the parameter name), so the same seed gives the same cases whatever
-runs them.
+A base scenario with ``[[cases]]`` runs each of them (or the ones ``cases`` names) on every
+sample, with the case's own ``set`` and criteria; a case may not set a parameter the sweep
+varies or sets (name the cases to run instead). Every random sample is combined with every
+point of the grid (the selected cases, then the product of all ``values`` and ``grid``
+parameters), so the cases (controller modes, say) are compared on the same virtual patients.
+Draws are made up front in the client, one random stream per parameter (seeded by the sweep seed
+and the parameter name), so the same seed gives the same cases whatever runs them.
 
 Where it runs: by default a LocalCluster with one single-threaded worker process per core (the
 pythonfmu FMUs of one process share its interpreter, so parallel runs need processes);
@@ -74,10 +77,11 @@ from kneecosim.orchestration.scenario.schema import (
     apply_overrides,
     load_scenario,
 )
+from kneecosim.orchestration.scenario.tables import Case
 from kneecosim.orchestration.sweep.cluster import dispatch, run_here
 from kneecosim.orchestration.sweep.figure import plot_sweep
 from kneecosim.orchestration.sweep.files import fmu_variables, prepare_fmus, write_manifest
-from kneecosim.orchestration.sweep.schema import SweepSpec, expand_cases, load_sweep
+from kneecosim.orchestration.sweep.schema import SweepCase, SweepSpec, expand_cases, load_sweep
 from kneecosim.orchestration.sweep.schema import cell as _cell
 from kneecosim.orchestration.sweep.tasks import (
     CaseTask,
@@ -134,6 +138,44 @@ def _centers(
     return centers
 
 
+def _selected_cases(spec: SweepSpec, base: Scenario) -> list[Case | None]:
+    """The base cases the sweep runs (``[sweep] cases``, default every one; ``[None]`` for a
+    base without cases), each checked against the parameters the sweep varies or sets."""
+    names = [c.name for c in base.cases]
+    wanted = spec.sweep.cases
+    if wanted is None:
+        if not base.cases:
+            return [None]
+        wanted = names
+    elif not base.cases:
+        raise ScenarioError(f"{spec.path}: sweep.cases: {base.where} has no [[cases]]")
+    unknown = [n for n in wanted if n not in names]
+    if unknown:
+        raise ScenarioError(
+            f"{spec.path}: sweep.cases: no case {', '.join(map(repr, unknown))} in {base.where} "
+            f"(cases: {', '.join(names)})"
+        )
+    twice = sorted({n for n in wanted if wanted.count(n) > 1})
+    if twice:
+        raise ScenarioError(f"{spec.path}: sweep.cases: {', '.join(twice)} listed twice")
+    chosen = [base.cases[names.index(n)] for n in wanted]
+    ours = [p.name for p in spec.parameters] + list(spec.fixed)
+    for case in chosen:
+        clash = [n for n in ours if n in case.set]
+        if clash:
+            raise ScenarioError(
+                f"{spec.path}: case '{case.name}' of {base.where} sets {', '.join(clash)}, which "
+                "the sweep also varies or sets; name the cases to run with [sweep] cases = [...]"
+            )
+    return list(chosen)
+
+
+def _row_prefix(case: SweepCase, with_case: bool) -> list[str]:
+    """The first cells of a run's row: run id, sample, case (when the base has cases), values."""
+    head = [case.run_id, str(case.sample), *([case.case or ""] if with_case else [])]
+    return head + [_cell(v) for v in case.values.values()]
+
+
 def _metric_columns(spec: SweepSpec, base: Scenario) -> list[str]:
     names = [m.name for m in base.metrics] + [m.name for m in spec.metrics]
     duplicates = sorted({n for n in names if names.count(n) > 1})
@@ -177,9 +219,6 @@ def run_sweep(
     """
     spec = load_sweep(sweep_file)
     base = load_scenario(spec.base)
-    # A sweep makes its own cases: it runs the base's components as written (the paper-law
-    # default), not the base's [[cases]], and only the criteria that are not case-specific.
-    base = base.model_copy(update={"cases": [], "criteria": criteria_for_case(base.criteria, None)})
     timing = {
         key: value
         for key, value in (("stop_time", spec.stop_time), ("output_interval", spec.output_interval))
@@ -191,6 +230,11 @@ def run_sweep(
             base = base.replaced(simulation=simulation)
         except ScenarioError as exc:
             raise ScenarioError(f"{spec.path}: [sweep] {', '.join(timing)}: {exc}") from None
+    selected = _selected_cases(spec, base)
+    criteria = base.criteria
+    has_criteria = any(criteria_for_case(criteria, c.name if c else None) for c in selected)
+    # Each run is one of the selected cases (its set applied below), not the whole [[cases]] list.
+    base = base.model_copy(update={"cases": [], "report": None})
     out = Path(out) if out is not None else Path("runs") / spec.name
     runs_dir = out / "runs"
     try:
@@ -213,7 +257,8 @@ def run_sweep(
     )
     variables = fmu_variables(paths)
     centers = _centers(spec, base, variables)
-    cases = expand_cases(spec, centers)
+    cases = expand_cases(spec, centers, [c.name if c else None for c in selected])
+    by_name = {c.name: c for c in selected if c is not None}
     metric_columns = _metric_columns(spec, base)
     for key in ("metrics", "labels"):
         unknown = [m for m in getattr(spec.figure, key) or [] if m not in metric_columns]
@@ -228,8 +273,10 @@ def run_sweep(
         if name and var not in variables.get(instance, {}):
             raise ScenarioError(f"{spec.path}: [figure] {name} is not a variable of the base")
     base_text = spec.base.read_text(encoding="utf-8")
-    header = ["run_id", "sample", *[p.name for p in spec.parameters], "status", "reason"]
-    if base.criteria:
+    with_case = selected != [None]
+    header = ["run_id", "sample", *(["case"] if with_case else [])]
+    header += [*[p.name for p in spec.parameters], "status", "reason"]
+    if has_criteria:
         header.append("criteria_passed")
     header += metric_columns
 
@@ -237,8 +284,12 @@ def run_sweep(
     tasks: list[CaseTask] = []
     skipped = 0
     for case in cases:
-        sc = apply_overrides(base, spec.fixed, where=f"{spec.path}: set")
+        sc = base
+        if case.case is not None:
+            sc = apply_overrides(sc, by_name[case.case].set, where=f"case '{case.case}'")
+        sc = apply_overrides(sc, spec.fixed, where=f"{spec.path}: set")
         sc = apply_overrides(sc, case.values, where=f"{spec.path}: run {case.run_id}")
+        sc = sc.model_copy(update={"criteria": criteria_for_case(criteria, case.case)})
         sc = sc.renamed(f"{spec.name}/{case.run_id}")
         print_ = fingerprint(base_text, sc, spec)
         run_dir = runs_dir / case.run_id
@@ -247,7 +298,7 @@ def run_sweep(
             records[case.run_id] = done
             skipped += 1
             continue
-        prefix = [case.run_id, str(case.sample), *[_cell(v) for v in case.values.values()]]
+        prefix = _row_prefix(case, with_case)
         tasks.append(
             CaseTask(
                 case.run_id,
@@ -257,7 +308,7 @@ def run_sweep(
                 prefix,
                 metric_columns,
                 spec.metrics,
-                bool(base.criteria),
+                has_criteria,
                 spec.isolation,
             )
         )
@@ -273,7 +324,7 @@ def run_sweep(
     for case in cases:
         rec = records.get(case.run_id)
         if rec is None:
-            prefix = [case.run_id, str(case.sample), *[_cell(v) for v in case.values.values()]]
+            prefix = _row_prefix(case, with_case)
             rows.append(prefix + ["pending", ""] + [""] * (len(header) - len(prefix) - 2))
             continue
         rows.append([str(c) for c in rec["row"]])

@@ -8,6 +8,7 @@ same seed gives the same cases whatever runs them.
 from __future__ import annotations
 
 import zlib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -126,6 +127,9 @@ class SweepTable(FileModel):
     stop_time: Positive | None = None
     output_interval: Positive | None = None
     set: dict[VariableRef, Value] = Field(default_factory=dict, description="fixed overrides")
+    cases: list[str] | None = Field(
+        None, min_length=1, description="the base scenario's cases to run (default: every one)"
+    )
     isolation: Literal["worker", "process"] = "worker"
 
 
@@ -241,7 +245,8 @@ class SweepCase:
     run_id: str
     sample: int
     values: dict[str, Any]  # varied parameter -> value, in the sweep file's order
-    group: str  # the grid point, e.g. "controller.mode=mpc" ("" without a grid)
+    group: str  # the grid point, e.g. "case=mpc, knee.phi0=0.4" ("" without a grid)
+    case: str | None = None  # the base scenario's case this run is (None: a base without cases)
 
 
 def _parameter_stream(seed: int, name: str) -> np.random.Generator:
@@ -279,14 +284,22 @@ def cell(value: Any) -> str:
     return str(value)
 
 
-def expand_cases(spec: SweepSpec, centers: dict[str, float | None]) -> list[SweepCase]:
-    """Every sample x every grid point, with run ids that sort in that order."""
+def expand_cases(
+    spec: SweepSpec,
+    centers: dict[str, float | None],
+    case_names: Sequence[str | None] = (None,),
+) -> list[SweepCase]:
+    """Every sample x every grid point, with run ids that sort in that order.
+
+    ``case_names``: the base scenario's cases to run (the first axis of the grid, so that every
+    case runs on the same draws); ``(None,)`` for a base without cases.
+    """
     drawn = {
         p.name: draw(p, centers.get(p.name), spec.samples, spec.seed)
         for p in spec.parameters
         if p.random
     }
-    grid: list[dict[str, Any]] = [{}]
+    grid: list[dict[str, Any]] = [{"case": name} for name in case_names]
     for axis in (p for p in spec.parameters if not p.random):
         grid = [{**point, axis.name: v} for point in grid for v in axis.points]
     width = max(4, len(str(spec.samples - 1)))
@@ -298,6 +311,6 @@ def expand_cases(spec: SweepSpec, centers: dict[str, float | None]) -> list[Swee
             values = {
                 p.name: drawn[p.name][s] if p.random else point[p.name] for p in spec.parameters
             }
-            group = ", ".join(f"{k}={cell(v)}" for k, v in point.items())
-            cases.append(SweepCase(run_id, s, values, group))
+            group = ", ".join(f"{k}={cell(v)}" for k, v in point.items() if v is not None)
+            cases.append(SweepCase(run_id, s, values, group, point["case"]))
     return cases
