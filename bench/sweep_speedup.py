@@ -82,6 +82,7 @@ base = "{base}"
 samples = {samples}
 seed = 2012
 output_interval = 0.01
+cases = ["mpc", "pole_placement"]
 
 [[parameters]]
 name = "knee.B"
@@ -90,10 +91,6 @@ normal = {{ relative_sd = 0.064845 }}
 [[parameters]]
 name = "knee.J"
 normal = {{ relative_sd = 0.10 }}
-
-[[parameters]]
-name = "controller.mode"
-values = ["mpc", "pole_placement"]
 """
 
 
