@@ -311,3 +311,42 @@ def test_settling_time_to_the_final_value_is_finite_with_a_steady_state_error():
     assert values["a"] == math.inf
     # 49 exp(-s / 0.2) <= 2 (+ the 1e-3 deg left at t = 4 s) from s = 0.2 ln(49 / 2)
     assert values["b"] == pytest.approx(0.2 * math.log(49.0 / 2.0), abs=0.011)
+
+
+def test_small_sobol_sweep_of_the_shipped_fes_fmus(tmp_path, fmu_dir):
+    """sweeps/fes_sensitivity.toml as a user runs it, reduced: --samples 2 (72 runs of the native
+    twins, 4 s each) on a local Dask cluster of 2 workers; every output of both laws gets its
+    indices for every parameter; started again, nothing runs and the indices are the same."""
+    import re
+
+    from kneecosim.cli import main
+    from kneecosim.resources import shipped_sweeps
+
+    path = shipped_sweeps()["fes_sensitivity"]
+    spec = load_sweep(path)
+    text = path.read_text(encoding="utf-8")
+    text = re.sub(r"(?m)^base = .*$", f"base = {json.dumps(str(spec.base))}", text)
+    text = text.replace("[sweep]\n", "[sweep]\nstop_time = 4.0\n", 1)
+    reduced = tmp_path / "fes_sensitivity.toml"
+    reduced.write_text(text, encoding="utf-8")
+    out = tmp_path / "out"
+    argv = ["sweep", str(reduced), "--samples", "2", "--out", str(out), "--workers", "2"]
+    assert main([*argv, "--quiet", "--build-dir", str(fmu_dir)]) == 0
+    result = json.loads((out / "sensitivity.json").read_text())
+    names = [p.name for p in spec.parameters]
+    assert [p["name"] for p in result["parameters"]] == names and len(names) == 8
+    assert result["runs_per_group"] == 2 * (2 * 8 + 2)
+    metrics = ["settling_time_final", "overshoot_deg", "final_error_deg"]
+    expected = {f"{m} (case={c})" for m in metrics for c in ("mpc", "pole_placement")}
+    assert set(result["outputs"]) == expected
+    for entry in result["outputs"].values():
+        assert "error" not in entry, entry.get("error")
+        assert set(entry["ST"]) == set(names) and all(v is not None for v in entry["ST"].values())
+    with open(out / "runs.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 72 and {r["status"] for r in rows} == {"ok"}
+    timing = (out / "timing.csv").read_text()
+    assert len({line.split(",")[4] for line in timing.splitlines()[1:]}) == 2  # both workers
+    assert (out / "sensitivity.png").is_file()
+    assert main([*argv, "--quiet", "--build-dir", str(fmu_dir), "--workers", "0"]) == 0
+    assert json.loads((out / "sensitivity.json").read_text()) == result

@@ -79,6 +79,7 @@ def test_every_shipped_sweep_runs_from_the_command_line(name, tmp_path, fmu_dir)
     with open(out / "runs.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     cases = spec.sweep.cases or [c.name for c in load_scenario(spec.base).cases] or [""]
-    assert [r.get("case", "") for r in rows] == cases
+    per_case = load_sweep(reduced).design_rows  # 1, or the points of a sensitivity design
+    assert [r.get("case", "") for r in rows] == cases * per_case
     assert all(r["status"] == "ok" for r in rows), [r["reason"] for r in rows]
-    assert (out / "sweep.png").is_file()
+    assert (out / ("sweep.png" if spec.method == "random" else "sensitivity.png")).is_file()

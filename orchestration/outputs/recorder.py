@@ -16,7 +16,6 @@ from typing import Any
 
 import numpy as np
 
-
 #: Rows kept as Python lists before they are moved into the float array.
 _LIST_ROWS = 4096
 

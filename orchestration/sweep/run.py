@@ -13,6 +13,8 @@ to vary::
     set = { "knee.phi0" = 1.5708 }        # optional fixed overrides for every run
     cases = ["mpc", "pole_placement"]     # the base's [[cases]] to run (default: every one)
     isolation = "worker"      # "worker" (default) or "process": each run in a fresh interpreter
+    method = "random"         # or "sobol" / "morris": a SALib design and sensitivity.json
+    native = false            # true: the native C twins (as --native)
 
     [[parameters]]
     name = "knee.B"
