@@ -18,38 +18,17 @@ import argparse
 import datetime as dt
 import os
 import re
-import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
+from benchlib import baseline_tree
+
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_BASELINE = "7a09e88"  # the last commit whose commands imported everything up front
 HEAVY = ("pydantic", "matplotlib", "scipy")
-#: package -> folder of the tree (pyproject's package-dir)
-LAYOUT = {
-    "kneecosim": "kneecosim",
-    "kneecosim/models": "models",
-    "kneecosim/fmus": "fmus",
-    "kneecosim/orchestration": "orchestration",
-    "kneecosim/data/scenarios": "scenarios",
-    "kneecosim/data/sweeps": "sweeps",
-}
-
-
-def baseline_tree(rev: str, where: Path) -> Path:
-    """``rev``'s files, laid out as installed; the folder to put on PYTHONPATH."""
-    src = where / "src"
-    src.mkdir()
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], capture_output=True)
-    archive.check_returncode()
-    subprocess.run(["tar", "-x", "-C", str(src)], input=archive.stdout, check=True)
-    pkg = where / "pkg"
-    for package, folder in LAYOUT.items():
-        shutil.copytree(src / folder, pkg / package, dirs_exist_ok=True)
-    return pkg
 
 
 def commands(fmu: Path) -> list[list[str]]:
