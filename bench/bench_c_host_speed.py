@@ -17,10 +17,12 @@ import argparse
 import resource
 import shutil
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
 import fmpy
+from record import recorded
 
 from kneecosim.fmus.build import build_fmu, default_build_dir
 from kneecosim.fmus.host_check import host_executable, runtime_settings
@@ -79,4 +81,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded(__file__):
+        sys.exit(main())

@@ -1,4 +1,4 @@
-"""Cost of the crash guard of ``kneecosim run`` on fes_step (issue 13 item 4), side by side.
+"""Cost of the crash guard of ``kneecosim run`` on fes_step, side by side.
 
     python bench/bench_crash_guard.py [--repeat 3] [--scenario scenarios/fes_step.toml]
 
@@ -19,6 +19,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from record import recorded
 
 from kneecosim.cli import main as kneecosim
 
@@ -85,4 +87,5 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    with recorded(__file__):
+        sys.exit(main())

@@ -23,10 +23,12 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from record import recorded
 
 from kneecosim.app.resolve import fmu_resolver
 from kneecosim.tools.measure import MEASURE_SOLVE_TIME, master_overhead, mpc_solve_times, run_master
@@ -161,4 +163,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded(__file__):
+        sys.exit(main())

@@ -1,4 +1,4 @@
-"""Full acceptance counts of issue 17: every FMU in other hosts, one new process per cycle.
+"""Full host counts: every FMU in other hosts, one new process per cycle.
 
     python bench/bench_hosts.py [--c 100] [--fmpy 20] [--libcosim 20] [--fmi 2 3]
                                 [--only NAME ...] [--python-only | --native-only]
@@ -19,14 +19,13 @@ per FMU). Exit status 1 if any cycle failed.
 from __future__ import annotations
 
 import argparse
-import datetime
 import resource
-import shlex
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from record import recorded
 
 from kneecosim.fmus.build import ADAPTERS, NATIVE_SOURCES, build_fmu
 from kneecosim.fmus.native_fmu import NativeBuildError
@@ -39,16 +38,6 @@ HOST_VERSIONS = {"c": ("2", "3"), "fmpy": ("2", "3"), "libcosim": ("2",)}
 def children_cpu() -> float:
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)
     return usage.ru_utime + usage.ru_stime
-
-
-def commit() -> str:
-    here = Path(__file__).resolve().parent
-    result = subprocess.run(
-        ["git", "-C", str(here), "describe", "--always", "--dirty", "--abbrev=12"],
-        capture_output=True,
-        text=True,
-    )
-    return result.stdout.strip() or "unknown"
 
 
 def select(args: argparse.Namespace) -> list[str]:
@@ -96,9 +85,6 @@ def main() -> int:
     parser.add_argument("--jobs", type=int, default=1, help="cycles (processes) run side by side")
     parser.add_argument("--build-dir", type=Path, default=None)
     args = parser.parse_args()
-    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
-    print(f"{stamp}, commit {commit()}")
-    print(f"$ python bench/bench_hosts.py {shlex.join(sys.argv[1:])}")
     build_dir = args.build_dir or Path(tempfile.mkdtemp(prefix="kneecosim_bench_hosts_"))
     names = select(args)
     fmus = {v: build(names, build_dir, v) for v in args.fmi}
@@ -134,4 +120,5 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    with recorded(__file__):
+        sys.exit(main())

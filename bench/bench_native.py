@@ -1,4 +1,4 @@
-"""Benchmark of the native C twins (issue 16), printed side by side; not part of the test suite.
+"""Benchmark of the native C twins, printed side by side; not part of the test suite.
 
     python bench/bench_native.py [--cycles 100] [--repeat 3]
 
@@ -27,6 +27,7 @@ import math
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 import zipfile
@@ -34,6 +35,7 @@ from pathlib import Path
 
 import fmpy
 import numpy as np
+from record import recorded
 
 from kneecosim.app.native import native_names, native_scenario
 from kneecosim.fmus.build import PACKAGE_ROOT, build_fmu
@@ -234,4 +236,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded(__file__):
+        sys.exit(main())

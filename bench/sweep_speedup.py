@@ -24,11 +24,13 @@ import csv
 import logging
 import os
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 from dask.distributed import LocalCluster
+from record import recorded
 
 from kneecosim.orchestration.sweep.run import run_sweep
 
@@ -187,4 +189,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded(__file__):
+        sys.exit(main())

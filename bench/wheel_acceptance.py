@@ -1,4 +1,4 @@
-"""Issue 12's wheel acceptance on a clean venv: every dependency from PyPI, nothing from the system.
+"""The wheel's acceptance on a clean venv: every dependency from PyPI, nothing from the system.
 
     python bench/wheel_acceptance.py [--keep DIR]
 

@@ -45,7 +45,7 @@ ADAPTERS: dict[str, str] = {
 #: Native C FMUs: name -> C source in fmus/native/; its interface is its ADAPTERS entry's Vars.
 NATIVE_SOURCES: dict[str, str] = {"KneeJointC": "knee_joint.c"}
 
-# The native twins of the other blocks (kneecosim.fmus.native_twins, issue 16).
+# The native twins of the other blocks (kneecosim.fmus.native_twins).
 ADAPTERS.update({n: ADAPTERS[t.python_fmu] for n, t in TWINS.items()})
 NATIVE_SOURCES.update({n: t.source for n, t in TWINS.items()})
 

@@ -1,4 +1,4 @@
-"""Native C twins of the kneecosim blocks: FMUs with no Python in the host (issue 16).
+"""Native C twins of the kneecosim blocks: FMUs with no Python in the host.
 
 Each twin is one C source in ``fmus/native/`` (``<block>_c.c``) that mirrors its ``models/``
 module function by function, on the shared entry points of ``twin_core.h`` (FMI 2.0:
@@ -79,7 +79,7 @@ TWINS: dict[str, Twin] = {
 }
 
 
-#: The native knee plant (issue 14), on the same runtime; listed apart from TWINS, as
+#: The native knee plant, on the same runtime; listed apart from TWINS, as
 #: kneecosim.fmus.build.NATIVE_SOURCES, because it predates the twins and ships in the wheel.
 KNEE_JOINT_TWIN = Twin("KneeJointC", "KneeJoint", "knee_joint.c")
 

@@ -70,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = [a for a in argv if a != "--debug"]  # accepted anywhere on the line
     previous = {}
     if threading.current_thread() is threading.main_thread():
-        for name in ("SIGTERM", "SIGHUP"):  # handled as Ctrl-C is (issue 13 item 5)
+        for name in ("SIGTERM", "SIGHUP"):  # handled as Ctrl-C is
             if hasattr(signal, name):
                 sig = getattr(signal, name)
                 previous[sig] = signal.signal(sig, _stop_as_interrupt)

@@ -1,4 +1,4 @@
-"""Algebraic loops through foreign FMUs with direct feedthrough (issue 3.4).
+"""Algebraic loops through foreign FMUs with direct feedthrough.
 
 Two tiny FMI 2.0 FMUs compiled here from C, ``y = k * u`` (direct feedthrough, no units, like
 many foreign FMUs), one declaring

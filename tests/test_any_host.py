@@ -1,4 +1,4 @@
-"""Issue 17: every FMU runs in any FMI host with nothing set up (fast versions of the counts).
+"""Every FMU runs in any FMI host with nothing set up (fast versions of the counts).
 
 Built by the real build (FMI 2.0 and 3.0, kneecosim's own loader compiled with the system C
 compiler). Each cycle is a new process: the plain C hosts (``fmus/native/fmi2_host.c`` and

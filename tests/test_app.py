@@ -1,4 +1,4 @@
-"""The app layer (issues 11 and 12): layering, exit codes, the Python API, fmpy-style run
+"""The app layer: layering, exit codes, the Python API, fmpy-style run
 options, scenarios by name, FMU messages on a failure, progress bars."""
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ def _imports(path: Path) -> set[str]:
 
 
 def test_orchestration_never_imports_the_app_layer():
-    """Every import, also inside functions; and only the doctor (issue 17) names FMUs."""
+    """Every import, also inside functions; and only the doctor names FMUs."""
     for path in sorted(ORCHESTRATION.glob("*.py")):
         imported = _imports(path)
         up = sorted(n for n in imported if n.startswith(APP_MODULES))

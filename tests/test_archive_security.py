@@ -1,4 +1,4 @@
-"""Issue 13 items 2 and 3: archives are opened confined and bounded.
+"""Archives are opened confined and bounded.
 
 - a decompression bomb (an FMU, or an SSP package) is refused with exit 2 before it is
   extracted, whatever extracts it, and leaves no temporary folder;

@@ -1,4 +1,4 @@
-"""Bad scenario input (issue 4 part 1): one line on stderr, exit status 2, never a traceback.
+"""Bad scenario input: one line on stderr, exit status 2, never a traceback.
 
 Every case goes end to end through the CLI (``kneecosim.cli.main``) on a scenario
 of two RelProbe FMUs (ports of every type, with units and bounds; built by test_faults). The

@@ -1,4 +1,4 @@
-"""``kneecosim list`` and ``kneecosim info`` (issue 12): checked against the files themselves
+"""``kneecosim list`` and ``kneecosim info``: checked against the files themselves
 (the FMU's modelDescription.xml read with ElementTree, the scenario's TOML), not the code."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Controllers are fail-safe (issue 4 part 4): hypothesis drives the controller FMUs themselves.
+"""Controllers are fail-safe: hypothesis drives the controller FMUs themselves.
 
 Whatever the inputs (NaN, infinities, absurd angles, a reference jumping by 1e6), over
 sequences of steps, each bounded output stays finite and inside its physical bounds, and a

@@ -1,4 +1,4 @@
-"""Issue 13 items 4 and 5: a crashing native FMU, SIGTERM and SIGHUP do not lose a run.
+"""A crashing native FMU, SIGTERM and SIGHUP do not lose a run.
 
 A C FMU built here (from the fault FMU of test_faults, plus three crash modes) segfaults,
 aborts or calls exit(0) inside fmi2DoStep at t = 0.05 s. ``kneecosim run`` must exit 1, with a
@@ -160,7 +160,7 @@ def test_sigterm_and_sighup_stop_a_run_as_ctrl_c_does(crash_fmu, tmp_path, sig):
     assert list(tmp.iterdir()) == []
 
 
-# -- issue 13 items 6, 7, 11: a full disk, two runs into one folder, outputs of an earlier run --
+# -- a full disk, two runs into one folder, outputs of an earlier run --
 def test_a_full_disk_fails_the_run_with_whole_rows(crash_fmu, tmp_path):
     """RLIMIT_FSIZE (a real kernel limit, EFBIG on the write that passes it) at 64 KiB:
     results.csv stops at the last whole row below it, summary.json says so, exit 1."""
@@ -248,7 +248,7 @@ def test_a_rerun_that_fails_leaves_no_outputs_of_the_earlier_run(crash_fmu, tmp_
     assert len(outcome.rows()[1]) == 1
 
 
-# -- issue 13 item 12: long runs ----------------------------------------------------------------
+# -- long runs ----------------------------------------------------------------
 def test_a_very_long_run_needing_memory_is_refused_up_front(crash_fmu, tmp_path):
     """1e6 s at 1 ms with a metric: 1e9 rows cannot be kept for the metric: exit 2 at once.
     (1e7 s at 1 ms, 1e10 steps, is over the schema's step limit: exit 2 as well.)"""

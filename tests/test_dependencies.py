@@ -1,4 +1,4 @@
-"""Honest dependencies (issue 11 item 5): an output declares a direct dependency on an input in
+"""Honest dependencies: an output declares a direct dependency on an input in
 ModelStructure only if fmi2GetReal recomputes it from that input.
 
 For every FMU: step once, set one input, read the outputs WITHOUT a step. An output that declares

@@ -1,4 +1,4 @@
-"""Determinism (issue 4 part 5): the same scenario twice gives a byte-identical results.csv.
+"""Determinism: the same scenario twice gives a byte-identical results.csv.
 
 Two runs in this process (the second one re-imports the FMUs' Python modules into an
 interpreter that has already run them) and one in a fresh process, for the closed FES loop

@@ -1,4 +1,4 @@
-"""Issue 13, "exit 3 where exit 2 is promised" and "also": bad input is one line, exit 2.
+"""Bad input is one line and exit 2, never exit 3.
 
 Malformed SSP packages, malformed sweep files, an ``export-ssp`` into a folder, under a file or
 into an unwritable place (leaving no temporary package), a ``--build-dir`` that is a file, an

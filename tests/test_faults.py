@@ -1,4 +1,4 @@
-"""Faults during a run (issue 4 part 2): every way an FMU can fail stops the run cleanly.
+"""Faults during a run: every way an FMU can fail stops the run cleanly.
 
 Each case runs a small scenario through the CLI with a fault-injection FMU built here: the run
 must stop at the failing step, free every instance, keep whole rows in results.csv up to that
@@ -32,7 +32,7 @@ from kneecosim import cli
 # Module names are distinctive: pythonfmu FMUs share this interpreter's sys.modules.
 
 FAULT_ADAPTER = '''
-"""RelFault: a counter FMU that fails on request at a given time (kneecosim issue 4 tests)."""
+"""RelFault: a counter FMU that fails on request at a given time (kneecosim's fault tests)."""
 import math
 import os
 import time
@@ -155,7 +155,7 @@ class RelProbe(BlockAdapter):
 
 NATIVE_SOURCE = (
     r"""
-/* RelNative: a C FMU that returns a chosen FMI status from doStep (kneecosim issue 4 tests). */
+/* RelNative: a C FMU that returns a chosen FMI status from doStep (kneecosim's fault tests). */
 #define _POSIX_C_SOURCE 199309L
 #include <errno.h>
 #include <math.h>
@@ -601,7 +601,7 @@ def test_fault_stops_the_run_cleanly(
         assert text in summary["message"], summary["message"]
     assert "Traceback" not in outcome.stderr
     first, *logged = outcome.stderr.strip().splitlines()  # the one failure line, then the
-    assert summary["message"] in first  # failing instance's own log lines (issue 12)
+    assert summary["message"] in first  # failing instance's own log lines
     if logged:
         assert logged[0] == f"  bad logged (last {len(summary['fmu_log'])}):"
         shown = [" ".join(m.split()) for m in summary["fmu_log"]]  # one line each

@@ -1,4 +1,4 @@
-"""Every FMI scalar type in connections and recording, against fmpy (issue 11).
+"""Every FMI scalar type in connections and recording, against fmpy.
 
 Foreign FMUs compiled from C (``fmi_types_fmus``): alone, every output we record equals
 ``fmpy.simulate_fmu`` at the same output interval (to 1e-9; integers exactly); wired to each

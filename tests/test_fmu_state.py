@@ -1,4 +1,4 @@
-"""FMU state save/restore is bit-identical for every FMU (issue 3.2).
+"""FMU state save/restore is bit-identical for every FMU.
 
 For each FMU in the build registry (pythonfmu adapters and the native C plant): step a few times
 with varying, non-trivial inputs, save the state, step N more, restore, step N again: the outputs

@@ -1,4 +1,4 @@
-"""Issue 13 acceptance: random TOML, SSP and CSV documents fed to every command that reads a
+"""Random TOML, SSP and CSV documents fed to every command that reads a
 file never give exit 3, a traceback, or a file written outside the output folder.
 
 Each example runs in a fresh folder: inputs in ``in/``, ``--out`` under ``out/``, the working

@@ -1,4 +1,4 @@
-"""Identification (issue 5, docs/physics.md §6): De Leva anthropometry, [FES] pendulum, [AAN] steps
+"""Identification (docs/physics.md §6): De Leva anthropometry, [FES] pendulum, [AAN] steps
 I and II, proven on data from our own co-simulation/models with known parameters and noise, and
 the ``kneecosim identify`` / ``run --params`` command lines."""
 
@@ -33,7 +33,7 @@ from kneecosim.models.wearer import AAN_EMG_CHANNELS, SimulatedWearer, contribut
 from kneecosim.orchestration.runner import run_single
 from kneecosim.orchestration.scenario.schema import scenario_from_dict
 
-TOL = 0.05  # issue 5: recovered parameters within 5 %
+TOL = 0.05  # recovered parameters within 5 %
 ANGLE_NOISE = math.radians(0.2)  # rad rms, an optical / goniometer knee angle (chosen)
 
 
@@ -441,7 +441,7 @@ DATA_PROBLEMS = [
 def test_data_problems_exit_2_with_one_line_and_write_nothing(
     tmp_path, capsys, command, content, extra, message
 ):
-    """Issue 13/15: header only, empty, one row, constant angle, NaN, a zero cut-off: exit 2,
+    """Header only, empty, one row, constant angle, NaN, a zero cut-off: exit 2,
     one line, no warning noise, and no parameter file (a constant angle once wrote K = -9.3)."""
     path = tmp_path / "bad.csv"
     path.write_text(content)

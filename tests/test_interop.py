@@ -1,4 +1,4 @@
-"""Our FMUs in fmpy's own simulator, and a foreign FMI 3.0 FMU in our master (issue 3.3, 3.4).
+"""Our FMUs in fmpy's own simulator, and a foreign FMI 3.0 FMU in our master.
 
 - Each FMU in the build registry runs alone in ``fmpy.simulate_fmu`` with its defaults.
 - An FMI 3.0 co-simulation FMU, compiled here from C against fmpy's FMI 3 headers (a PD torque

@@ -1,4 +1,4 @@
-"""Our FMUs in another master: libcosim (Open Simulation Platform) runs our SSP export (issue 3.3).
+"""Our FMUs in another master: libcosim (Open Simulation Platform) runs our SSP export.
 
 libcosim reads the SystemStructure.ssd itself and steps the FMUs with its fixed-step (Jacobi)
 algorithm; the kneecosim master runs the same package with Jacobi coupling and the same steps.

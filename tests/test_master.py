@@ -1,4 +1,4 @@
-"""The master's parts (issue 11): algorithms, multirate without a schedule table, manipulators,
+"""The master's parts: algorithms, multirate without a schedule table, manipulators,
 a System that leaves the scenario unchanged."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Every FMU `kneecosim build` makes has a complete, valid FMI 2.0 modelDescription.xml (issue 3.1).
+"""Every FMU `kneecosim build` makes has a complete, valid FMI 2.0 modelDescription.xml.
 
 Built with the real builders (pythonfmu; the system C compiler for KneeJointC), checked with
 fmpy's validator (XML schema, ModelStructure, units, start values) and against the adapters'

@@ -1,4 +1,4 @@
-"""``--native`` on the command line (issue 16): build the twins, run a scenario with them,
+"""``--native`` on the command line: build the twins, run a scenario with them,
 package them in an SSP."""
 
 from __future__ import annotations

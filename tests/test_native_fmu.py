@@ -1,4 +1,4 @@
-"""The knee plant as a native C FMU, KneeJointC (issue 3.4).
+"""The knee plant as a native C FMU, KneeJointC.
 
 Built by the real build (system C compiler, fmpy's FMI headers), its interface generated from the
 Python adapter's Var declarations. Checked: the same modelDescription interface as KneeJoint, the

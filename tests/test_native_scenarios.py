@@ -1,4 +1,4 @@
-"""Whole scenarios with every block swapped for its native C twin (issue 16): the knee angle
+"""Whole scenarios with every block swapped for its native C twin: the knee angle
 of the native run stays within 1e-6 rad of the Python run over the whole run, with the twins
 as FMI 2.0 FMUs and as FMI 3.0 FMUs."""
 

@@ -1,4 +1,4 @@
-"""Native C twins against their Python FMUs, block by block (issue 16).
+"""Native C twins against their Python FMUs, block by block.
 
 For each twin: the same interface as the Python FMU (every variable's name, value reference,
 type, causality, variability, unit, bounds, start, description; the same output dependencies),

@@ -1,4 +1,4 @@
-"""Every native C twin as an FMI 3.0 FMU (issue 16): the same C source compiled with
+"""Every native C twin as an FMI 3.0 FMU: the same C source compiled with
 -DTWIN_FMI3 on twin_fmi3.h.
 
 - its FMI 3.0 modelDescription.xml is the Python FMU's (``build --fmi 3``: same variables,

@@ -1,4 +1,4 @@
-"""Native C twins of the orthosis hardware (realism) blocks against their Python FMUs (issue 16).
+"""Native C twins of the orthosis hardware (realism) blocks against their Python FMUs.
 
 OrthosisEncoderC and OrthosisMotorC: the same interface, the same outputs at every step for
 random input sequences in every mode (quantised and noisy, raw or filtered differentiation,

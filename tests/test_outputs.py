@@ -1,4 +1,4 @@
-"""Result files (issue 12 "Outputs"): units in results.json, --format csv|mat|parquet with the
+"""Result files: units in results.json, --format csv|mat|parquet with the
 same columns, figures as PNG plus SVG/PDF, and legends kept off the data."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""pyproject's promises (issue 12): the Python floor, the extras, package data found through
+"""pyproject's promises: the Python floor, the extras, package data found through
 importlib.resources, and .ci/run running exactly the README's test command."""
 
 from __future__ import annotations

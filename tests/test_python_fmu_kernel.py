@@ -2,7 +2,7 @@
 
 The kernel calls each FMU's own FMI functions (the loader binary in the FMU); the loader takes
 the GIL itself and turns every Python failure into a status and a logged message, so the
-kernel runs plans of Python FMUs too (issue 17's speed). Checked, against ``stepping="python"``
+kernel runs plans of Python FMUs too, for speed. Checked, against ``stepping="python"``
 (the reference): the shipped fes_step and aan_assist (shortened) byte-identical, and faults
 raised inside Python code (a refused step, a model's ValueError on an overflowing torque) with
 the same status, message, instance, time, FMU log and rows. A scenario with a step timeout

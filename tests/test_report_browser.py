@@ -1,4 +1,4 @@
-"""The report checked in a real browser (issue 12): ``kneecosim report --only ...`` opened in
+"""The report checked in a real browser: ``kneecosim report --only ...`` opened in
 headless Chromium must show every image decoded, log no console error, and have every
 table-of-contents anchor resolve. The checks run on the report's output, not its code.
 

@@ -101,7 +101,7 @@ def test_a_missing_run_is_not_measured_and_fails(tmp_path):
     [
         ('runs = ["fast", "slow"]\nmax', 'runs = ["fast", "sloww"]\nmax', "no report run 'sloww'"),
         ('metric = "settle"\nruns', 'metric = "settel"\nruns', "no metric 'settel'"),
-        ('source = "[FES] Fig. 14"', 'source = "issue 2"', "report.comparisons[0].source"),
+        ('source = "[FES] Fig. 14"', 'source = "see issue #2"', "report.comparisons[0].source"),
         ('comparisons = ["faster"]', 'comparisons = ["fastest"]', "no comparison 'fastest'"),
         ('name = "fast"\nlabel', 'name = "../fast"\nlabel', "report.runs[0].name"),
     ],

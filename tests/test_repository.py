@@ -1,5 +1,5 @@
 """Repository files a newcomer relies on: the physics doc and its citations, LICENSE, CITATION.cff,
-CHANGELOG, pyproject's promises (issue 12's "repository hygiene" and "self-contained docs")."""
+CHANGELOG, pyproject's promises: repository hygiene and self-contained docs."""
 
 from __future__ import annotations
 
@@ -44,7 +44,7 @@ def dangling_citations(files: list[Path], sections: set[str]) -> list[str]:
 def test_physics_doc_keeps_the_contract_sections_and_corrections():
     text = PHYSICS.read_text()
     assert physics_sections(text) >= {"0", "1", "2", "3", "4", "4a", "4b", "5", "6"}
-    # the three corrections named in issue 12's brief
+    # three corrections the physics doc must carry
     assert "6–9 N" in text and "40–70 N" in text  # ripple size, with the old value named
     assert "D = 1 + Kc/Ks" in text  # D in eq. (8)
     assert "I + m*l_c^2" in text and "0.353" in text  # Table 3's inertia about the knee

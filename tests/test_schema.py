@@ -1,6 +1,6 @@
 """One schema for every file a user writes: scenario, sweep, --params, SSP annotation.
 
-Each class of silent wrong answer (issue 13) and each misspelling (issue 11) must be refused
+Each class of silent wrong answer and each misspelling must be refused
 with exit status 2 and one line naming the file and the path in it, before the first FMU step;
 no generated document may ever give exit 3 (an internal error).
 """
@@ -147,7 +147,7 @@ BAD: list[tuple[str, tuple[str, str] | str, tuple[str, ...]]] = [
     ),
     (
         "criterion source citing an issue",
-        ("max = 3.0", 'max = 3.0\nsource = "issue 2"'),
+        ("max = 3.0", 'max = 3.0\nsource = "see issue #2"'),
         ("criteria[0].source",),
     ),
 ]

@@ -1,4 +1,4 @@
-"""SSP 1.0 packages: `kneecosim export-ssp` and `kneecosim run X.ssp` (issue 3.5).
+"""SSP 1.0 packages: `kneecosim export-ssp` and `kneecosim run X.ssp`.
 
 A scenario exported and run again gives byte-identical results.csv; the SSD is valid against the
 SSP 1.0 schema (fmpy's copy) and fmpy's SSP reader sees the system; a package written by hand (no

@@ -1,4 +1,4 @@
-"""The compiled stepping kernel (issue 16) gives what the Python loop gives, bit for bit.
+"""The compiled stepping kernel gives what the Python loop gives, bit for bit.
 
 - the shipped scenarios with ``--native`` (FMI 2.0 and 3.0 twins) whose every block has a native
   twin: results.csv byte-identical between ``stepping="python"`` (the reference) and the

@@ -363,7 +363,7 @@ def test_process_isolation_gives_the_same_results(tmp_path, cluster, knee_fmu):
 
 
 def test_sweep_figure_has_readable_names_units_and_y_labels(tmp_path, monkeypatch):
-    """Histograms titled by the sweep file's labels (with units), y axes labelled (issue 12)."""
+    """Histograms titled by the sweep file's labels (with units), y axes labelled."""
     import matplotlib
 
     matplotlib.use("Agg")

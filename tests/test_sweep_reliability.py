@@ -1,4 +1,4 @@
-"""Issue 13 items 5, 8, 9, 12 for ``kneecosim sweep``.
+"""Reliability of ``kneecosim sweep``: schedulers, stop signals, lost workers, limits.
 
 - a ``--scheduler`` that is not a Dask scheduler (a dashboard, a silent port, a garbage peer)
   is refused with exit 2 within the handshake timeout (KNEECOSIM_SCHEDULER_TIMEOUT, here 2 s);

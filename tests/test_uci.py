@@ -194,7 +194,7 @@ def shipped_run(tmp_path_factory):
 
 
 def sitting_acceptance(summary: dict) -> bool:
-    """Issue 15: real-time estimator on the held-out half R^2 >= 0.5 and r >= 0.85, offline
+    """The UCI targets: real-time estimator on the held-out half R^2 >= 0.5 and r >= 0.85, offline
     model R^2 >= 0.6, both halves."""
     ok = True
     for half in ("first", "second"):
@@ -227,7 +227,7 @@ def test_acceptance_check_fails_on_emg_that_does_not_belong_to_the_movement(tmp_
 
 
 def test_standing_recording_real_time_correlation_both_halves(shipped_run):
-    """Issue 15: standing, r >= 0.7 on the held-out half, both ways, with the labelled
+    """The UCI targets, standing: r >= 0.7 on the held-out half, both ways, with the labelled
     extension (causal fit + normalisation headroom, docs/identification.md §6b)."""
     summary = shipped_run["5Npie"]
     assert summary["posture"] == "standing"

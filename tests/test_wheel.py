@@ -1,4 +1,4 @@
-"""The wheel a newcomer installs (issue 12 acceptance): ``pip install kneecosim-*.whl`` into a new
+"""The wheel a newcomer installs: ``pip install kneecosim-*.whl`` into a new
 venv, then from an empty folder ``kneecosim run fes_step``, ``kneecosim report``, ``kneecosim
 info KneeJoint`` and the Python API work, finding FMU sources and scenarios as package data.
 

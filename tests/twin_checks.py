@@ -1,4 +1,4 @@
-"""Differential checks of a native twin against its Python FMU (issue 16).
+"""Differential checks of a native twin against its Python FMU.
 
 Both FMUs are driven through the same FMI calls (kneecosim.orchestration.master.fmi: real FMUs
 through

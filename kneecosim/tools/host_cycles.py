@@ -1,4 +1,4 @@
-"""Run FMUs through other hosts, one new process per cycle (issue 17's acceptance counts).
+"""Run FMUs through other hosts, one new process per cycle (the host counts).
 
 A cycle: load, instantiate, initialise, step 1 s at the FMU's DefaultExperiment step (Ts for a
 sampled controller), terminate, free, exit. Hosts:

@@ -1,4 +1,4 @@
-"""Documented limits of a run, checked before it starts (issue 13 item 12).
+"""Documented limits of a run, checked before it starts.
 
 - results kept in memory: a run's rows stream to results.csv as they come; a copy is kept in
   memory only for what needs the whole run at its end (metrics, criteria, the figure, the .mat

@@ -1,4 +1,4 @@
-/* The compiled stepping kernel of kneecosim's co-simulation master (issue 16).
+/* The compiled stepping kernel of kneecosim's co-simulation master.
  *
  * The same loop as orchestration/master/algorithm.py and System._advance, over the same step plan, for
  * systems whose FMUs are all native FMI 2.0 / 3.0 co-simulation binaries: the Python master
