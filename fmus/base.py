@@ -96,7 +96,7 @@ def _guarded(call: str, fallback: Callable[..., Any] | None = None) -> Callable[
         def guarded(self: BlockAdapter, *args: Any) -> Any:
             try:
                 return fn(self, *args)
-            except BaseException as exc:  # noqa: B036 - the block reports its own failures
+            except BaseException as exc:  # noqa: B036, BLE001 - the block reports its own failures
                 self._callback_failed(call, exc)
                 return None if fallback is None else fallback(*args)
 
@@ -198,7 +198,7 @@ class BlockAdapter(Fmi2Slave):
             return False
         try:
             self.advance(current_time, step_size)
-        except BaseException as exc:  # noqa: B036 - the block reports its own failures
+        except BaseException as exc:  # noqa: B036, BLE001 - the block reports its own failures
             self._fail(f"doStep at t={current_time:.6g} s", exc)
             return False
         return True

@@ -63,7 +63,7 @@ def reported(command: Callable[[], int], debug: bool) -> int:
         return exc.code if isinstance(exc.code, int) else int(exc.code is not None)
     except BrokenPipeError:  # e.g. `kneecosim ... | head`
         return EXIT_FAILED
-    except BaseException as exc:  # noqa: B036 - fault boundary: the last line against tracebacks
+    except BaseException as exc:  # noqa: B036, BLE001 - fault boundary: the last line against tracebacks
         if debug:
             traceback.print_exc()
         print(

@@ -1,1 +1,2 @@
-"""The FMI master and its surroundings: scenarios, sweeps, SSP, outputs. Knows FMI, not knees."""
+"""The co-simulation master and what surrounds a run: scenario files, sweeps, SSP packages,
+guards and outputs. It knows FMI, not knees, and never imports the app layer."""

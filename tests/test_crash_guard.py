@@ -15,11 +15,11 @@ import json
 import os
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
 from test_faults import CLI, NATIVE_DESCRIPTION, NATIVE_SOURCE, scenario_text
+from waiting import rows_written, wait_for
 
 from kneecosim.fmus.native_fmu import find_compiler
 
@@ -144,9 +144,7 @@ def test_sigterm_and_sighup_stop_a_run_as_ctrl_c_does(crash_fmu, tmp_path, sig):
     out, tmp = tmp_path / "out", tmp_path / "tmp"
     proc = _cli(["run", str(scenario), "--out", str(out), "--quiet"], tmp)
     results = out / "results.csv"
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (results.exists() and results.stat().st_size > 5000):
-        time.sleep(0.05)
+    wait_for(lambda: rows_written(results) > 10, "more than 10 rows", proc)
     proc.send_signal(sig)
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 1, stderr
@@ -195,10 +193,8 @@ def _slow_run(crash_fmu: Path, folder: Path, out: Path) -> subprocess.Popen:
     folder.mkdir(exist_ok=True)
     scenario = _scenario(folder, crash_fmu, 0, stop_time=2000.0, step=0.0001)
     proc = _cli(["run", str(scenario), "--out", str(out), "--quiet"], folder / "tmp")
-    deadline = time.monotonic() + 60
     results = out / "results.csv"
-    while time.monotonic() < deadline and not (results.exists() and results.stat().st_size > 0):
-        time.sleep(0.05)
+    wait_for(lambda: results.exists() and results.stat().st_size > 0, "results.csv begun", proc)
     return proc
 
 

@@ -9,6 +9,7 @@ FMU, and a huge value quoted in an error (cut to a sane length).
 from __future__ import annotations
 
 import re
+import shutil
 import zipfile
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from test_crash_guard import crash_fmu  # noqa: F401 - the fixture: its library 
 from test_faults import run_cli
 
 from kneecosim.errors import MAX_MESSAGE
+from kneecosim.orchestration.master import fmu_file
 
 
 @pytest.fixture()
@@ -210,3 +212,31 @@ def test_a_huge_model_description_error_is_cut(crash_fmu, tmp_path):  # noqa: F8
     )
     assert len(outcome.stderr) < MAX_MESSAGE + 200
     assert f"big.v{n - 1}" in outcome.stderr  # the head and the tail of the list are both there
+
+
+@pytest.mark.parametrize(
+    "raised, code",
+    [(TypeError("a bug of the master"), 3), (Exception("Unsupported FMI version: 9.0"), 2)],
+    ids=["bug", "fmpy-refusal"],
+)
+def test_only_an_unreadable_fmu_is_bad_input(resolve, tmp_path, monkeypatch, raised, code):
+    """Reading an FMU: fmpy's own refusal (a bare Exception) is bad input, exit 2, naming the
+    component; any other exception there is a bug of the master, exit 3, never exit 2."""
+    fmu = tmp_path / "Knee.fmu"
+    shutil.copyfile(resolve("KneeJoint"), fmu)  # a new file: not in the parsed-FMU cache
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(
+        f'[simulation]\nstop_time = 0.01\nstep = 0.001\n[components.knee]\nfmu = "{fmu}"\n'
+    )
+
+    def read_model_description(*args, **kwargs):
+        raise raised
+
+    monkeypatch.setattr(fmu_file.fmpy, "read_model_description", read_model_description)
+    monkeypatch.setenv("KNEECOSIM_CRASH_GUARD", "0")
+    outcome = run_cli(["run", str(scenario)], tmp_path / "out")
+    assert outcome.code == code, outcome.stderr
+    if code == 2:
+        assert "component 'knee': cannot read FMU" in outcome.stderr
+    else:
+        assert "a bug of the master" in outcome.stderr and "cannot read FMU" not in outcome.stderr

@@ -18,13 +18,13 @@ import math
 import signal
 import subprocess
 import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import pytest
 from c_fmu_parts import FMI2_NO_OP_LIFECYCLE
+from waiting import rows_written, wait_for
 
 from kneecosim import cli
 
@@ -633,7 +633,7 @@ def test_fault_messages_carry_the_fmu_log(fault_fmus: dict[str, Path], tmp_path:
 
 
 def run_ctrl_c(fmus: dict[str, Path], folder: Path) -> Outcome:
-    """Start a slow run in a new process, send it SIGINT once it has written rows, wait."""
+    """Start a slow run in a new process, send it SIGINT once it has written 100 rows, wait."""
     components = {
         "good": {"fmu": fmus["RelFault"], "parameters": {"marker": folder / "good.terminated"}},
         "bad": {"fmu": fmus["RelFault"], "parameters": {"fault": "slow", "seconds": 0.002}},
@@ -651,10 +651,7 @@ def run_ctrl_c(fmus: dict[str, Path], folder: Path) -> Outcome:
         text=True,
     )
     results = out / "results.csv"
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline and not (results.exists() and results.stat().st_size > 0):
-        time.sleep(0.05)
-    time.sleep(1.5)  # well into the run: several hundred rows
+    wait_for(lambda: rows_written(results) > 100, "more than 100 rows", proc)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=30)
     return Outcome(proc.returncode, stdout, stderr, out)

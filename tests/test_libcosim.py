@@ -2,13 +2,16 @@
 
 libcosim reads the SystemStructure.ssd itself and steps the FMUs with its fixed-step (Jacobi)
 algorithm; the kneecosim master runs the same package with Jacobi coupling and the same steps.
-The knee angles agree within 1e-6 rad: a knee driven by the DEMAR muscle (multi-rate, with a
-scheduled disturbance), the same with the native C plant, and the fes_step closed loop.
+The knee angles agree within 1e-13 rad (the figure the README and docs/other_tools.md give): a
+knee driven by the DEMAR muscle (multi-rate, with a scheduled disturbance), the same with the
+native C plant, and the fes_step closed loop. libcosimpy is a dev dependency on x86_64, so there
+a missing libcosimpy fails these tests instead of skipping them.
 """
 
 from __future__ import annotations
 
 import math
+import platform
 from pathlib import Path
 
 import numpy as np
@@ -21,9 +24,12 @@ from kneecosim.orchestration.scenario.schema import load_scenario, scenario_from
 from kneecosim.orchestration.ssp.libcosim import libcosim_available, run_ssp_in_libcosim
 from kneecosim.orchestration.ssp.read import export_ssp, load_ssp
 
-pytestmark = pytest.mark.skipif(not libcosim_available(), reason="libcosimpy is not installed")
+pytestmark = pytest.mark.skipif(
+    platform.machine() != "x86_64" and not libcosim_available(),
+    reason="libcosimpy is not installed (its wheels are for x86_64 only)",
+)
 
-TOLERANCE = 1e-6  # rad, issue 3
+TOLERANCE = 1e-13  # rad: what the README and docs/other_tools.md promise
 
 
 @pytest.fixture(scope="module")
@@ -79,10 +85,7 @@ def test_knee_and_muscle_match_in_libcosim(knee_fmu, tmp_path, build_dir):
 
 
 def test_fes_step_matches_in_libcosim(tmp_path, build_dir):
-    path = PACKAGE_ROOT / "scenarios" / "fes_step.toml"
-    if not path.exists():
-        pytest.skip("scenarios/fes_step.toml not written yet")
-    scenario = load_scenario(path)
+    scenario = load_scenario(PACKAGE_ROOT / "scenarios" / "fes_step.toml")
     scenario = scenario.replaced(
         simulation=scenario.simulation.model_copy(update={"algorithm": "jacobi"})
     )  # libcosim's coupling; same steps (controller 10 ms)

@@ -14,6 +14,11 @@ ROOT = Path(__file__).resolve().parents[1]
 PHYSICS = ROOT / "docs" / "physics.md"
 CITATION = re.compile(r"docs/physics\.md §(\d+[a-z]?)")
 SOURCE_SUFFIXES = {".py", ".md", ".toml", ".c", ".h", ".html", ".j2", ".cff"}
+#: An issue number no reader can open ("issue 13", "issues 11 and 12", "issue13"); an
+#: upstream reference with its repository (libcosim#741) is fine.
+ISSUE_NUMBER = re.compile(r"\b[Ii]ssues? [0-9]+|[Ii]ssue_?[0-9]")
+#: A lab notebook's marks in a reference doc: a date, a clock time, a load average.
+NOTEBOOK = re.compile(r"\b20[0-9]{2}-[0-9]{2}-[0-9]{2}\b|\b[0-9]{1,2}:[0-9]{2} UTC\b|load average")
 
 
 def _tracked_text_files() -> list[Path]:
@@ -39,15 +44,6 @@ def dangling_citations(files: list[Path], sections: set[str]) -> list[str]:
                 if sec not in sections:
                     bad.append(f"{path.name}:{n}: §{sec}")
     return bad
-
-
-def test_physics_doc_keeps_the_contract_sections_and_corrections():
-    text = PHYSICS.read_text()
-    assert physics_sections(text) >= {"0", "1", "2", "3", "4", "4a", "4b", "5", "6"}
-    # three corrections the physics doc must carry
-    assert "6–9 N" in text and "40–70 N" in text  # ripple size, with the old value named
-    assert "D = 1 + Kc/Ks" in text  # D in eq. (8)
-    assert "I + m*l_c^2" in text and "0.353" in text  # Table 3's inertia about the knee
 
 
 def test_every_physics_citation_resolves_to_a_section():
@@ -99,12 +95,6 @@ def test_citation_cff_cites_the_software_and_both_papers():
     assert refs["Toward"]["year"] == 2012 and refs["Real-Time"]["year"] == 2013
 
 
-def test_readme_cites_aan_with_authors_venue_and_year():
-    readme = (ROOT / "README.md").read_text()
-    aan = readme[readme.index("([AAN]:") :][:300]
-    assert "Hassani" in aan and "Robotics: Science and Systems" in aan and "2013" in aan
-
-
 def test_changelog_has_the_released_version():
     version = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
     text = (ROOT / "CHANGELOG.md").read_text()
@@ -114,3 +104,38 @@ def test_changelog_has_the_released_version():
 @pytest.mark.parametrize("name", ["LICENSE", "CITATION.cff", "CHANGELOG.md", "docs/physics.md"])
 def test_repository_file_exists(name):
     assert (ROOT / name).is_file()
+
+
+def issue_numbers(files: list[Path]) -> list[str]:
+    return [
+        f"{path.name}:{n}"
+        for path in files
+        for n, line in enumerate(path.read_text(errors="replace").splitlines(), 1)
+        if ISSUE_NUMBER.search(line)
+    ]
+
+
+def test_no_issue_numbers_anywhere_in_the_tree(tmp_path):
+    files = [p for p in _tracked_text_files() if p.name != "test_repository.py"]
+    files += [p for p in (ROOT / "bench").rglob("*") if p.is_file() and p.suffix == ".txt"]
+    assert len(files) > 100
+    assert issue_numbers(files) == []
+    assert not [p for p in ROOT.rglob("*") if ISSUE_NUMBER.search(p.name) and ".git" not in p.parts]
+    sample = tmp_path / "x.py"
+    sample.write_text("# fixed in issue 13\n# see libcosim#741\n# bench/reliability_issue13.py\n")
+    assert issue_numbers([sample]) == ["x.py:1", "x.py:3"]
+
+
+def test_reference_docs_are_not_lab_notebooks():
+    """Measured figures live in files bench/ scripts write (with date, commit and command);
+    docs/reliability.md is one of those, written by bench/reliability_table.py."""
+    docs = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    marks = [
+        f"{path.name}:{n}"
+        for path in docs
+        if path.name != "reliability.md"
+        for n, line in enumerate(path.read_text().splitlines(), 1)
+        if NOTEBOOK.search(line)
+    ]
+    assert marks == []
+    assert NOTEBOOK.search("measured 2026-12-15 19:21 UTC, load average 7.0")

@@ -22,6 +22,7 @@ from pathlib import Path
 import pytest
 from test_crash_guard import crash_fmu  # noqa: F401 - the fixture: a C FMU that can segfault
 from test_faults import CLI
+from waiting import rows_written, wait_for
 
 from kneecosim.orchestration.sweep.cluster import worker_count
 
@@ -152,18 +153,20 @@ def test_a_segfaulting_run_fails_alone_and_dask_stays_quiet(crash_fmu, tmp_path)
 
 
 def sigterm_a_sweep(sweep: Path, out: Path) -> tuple[subprocess.Popen, str, str]:
-    """``kneecosim sweep SWEEP --out OUT --workers 2`` sent SIGTERM 1 s after its first run
-    started; the ended process, its stdout and its stderr."""
+    """``kneecosim sweep SWEEP --out OUT --workers 2`` sent SIGTERM once a run has written rows;
+    the ended process, its stdout and its stderr."""
     proc = subprocess.Popen(
         [*CLI, "sweep", str(sweep), "--out", str(out), "--workers", "2", "--quiet"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not list((out / "runs").glob(".*.tmp-*")):
-        time.sleep(0.1)
-    time.sleep(1.0)  # the runs are under way
+    runs = out / "runs"
+
+    def under_way() -> bool:
+        return any(rows_written(run / "results.csv") > 0 for run in runs.glob(".*.tmp-*"))
+
+    wait_for(under_way, "a run writing rows", proc)
     proc.send_signal(signal.SIGTERM)
     stdout, stderr = proc.communicate(timeout=120)
     return proc, stdout, stderr

@@ -163,7 +163,7 @@ def _child(command, tmp_root, shared, messages_r, messages_w, relays) -> None:
             os.close(r)
             setattr(sys, name, io.TextIOWrapper(os.fdopen(w, "wb"), "utf-8", write_through=True))
         code = command()
-    except BaseException:  # noqa: B036 - the command reports its own errors; a last resort
+    except BaseException:  # noqa: B036, BLE001 - the command reports its own errors; a last resort
         code = 3
     finally:
         try:

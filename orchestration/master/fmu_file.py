@@ -12,12 +12,14 @@ from __future__ import annotations
 import atexit
 import os
 import shutil
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import fmpy
-from fmpy.model_description import ModelDescription, ScalarVariable
+from fmpy.model_description import ModelDescription, ScalarVariable, ValidationError
+from lxml import etree
 
 from kneecosim.orchestration.guard.safe_archive import check_archive, extract_archive
 
@@ -208,3 +210,37 @@ class AssumedFeedthrough(list):
     """Feedthrough the FMU did not declare, assumed to be total (``declared`` is False)."""
 
     declared = False
+
+
+#: What :class:`FmuFile` raises for a file that is not a readable FMU: an archive refused
+#: (safe_archive's ArchiveError, a ValueError) or not a zip (BadZipFile, OSError), a model
+#: description fmpy rejects (ValidationError, lxml's parse errors, KeyError for a missing member)
+#: or one kneecosim cannot run (ValueError).
+_UNREADABLE = (
+    OSError,
+    zipfile.BadZipFile,
+    ValidationError,
+    etree.LxmlError,
+    KeyError,
+    ValueError,
+)
+
+
+def is_unreadable_fmu(exc: BaseException) -> bool:
+    """Whether an exception from :class:`FmuFile` means the file is not a readable FMU.
+
+    Such a file is bad input (exit status 2); any other exception is a bug of the master and
+    must not be reported as bad input.
+
+    Parameters
+    ----------
+    exc : BaseException
+        What ``FmuFile(path)`` raised.
+
+    Returns
+    -------
+    bool
+        True for the errors of a broken or unsupported file; fmpy also raises a bare
+        ``Exception`` (that class exactly, no subclass) for an unsupported model description.
+    """
+    return isinstance(exc, _UNREADABLE) or type(exc) is Exception

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from kneecosim.orchestration.master.fmi import FmuFile, Slave, Variable
+from kneecosim.orchestration.master.fmu_file import is_unreadable_fmu
 from kneecosim.orchestration.master.ports import INT_RANGES, Ports
 from kneecosim.orchestration.scenario.schema import Scenario, ScenarioError
 
@@ -50,7 +51,9 @@ def load_components(
             if path not in files:
                 try:
                     files[path] = FmuFile(path)
-                except Exception as exc:  # noqa: BLE001 - fault boundary: any unreadable FMU
+                except Exception as exc:
+                    if not is_unreadable_fmu(exc):
+                        raise  # a bug of the master, not bad input
                     reason = str(exc).removeprefix(f"{path}: ")  # an ArchiveError names it
                     raise ScenarioError(
                         f"{sc.where}: component '{comp.name}': cannot read FMU {path}: {reason}"

@@ -48,7 +48,7 @@ def _last_error() -> str:
 
     try:
         return get_last_error_message()
-    except Exception:  # noqa: BLE001
+    except Exception:  # noqa: BLE001 - only the text of an error already being raised
         return "(no message)"
 
 

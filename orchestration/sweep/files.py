@@ -63,7 +63,7 @@ def prepare_fmus(base: Scenario, out: Path, resolve: Callable[[str], Path]) -> d
 
 
 def fmu_variables(paths: dict[str, str]) -> dict[str, dict[str, Any]]:
-    from kneecosim.orchestration.master.fmi import FmuFile
+    from kneecosim.orchestration.master.fmu_file import FmuFile, is_unreadable_fmu
 
     files: dict[str, Any] = {}
     result = {}
@@ -71,7 +71,9 @@ def fmu_variables(paths: dict[str, str]) -> dict[str, dict[str, Any]]:
         if path not in files:
             try:
                 files[path] = FmuFile(path).variables
-            except Exception as exc:  # noqa: BLE001
+            except Exception as exc:
+                if not is_unreadable_fmu(exc):
+                    raise  # a bug of the master, not bad input
                 raise ScenarioError(f"component '{comp}': cannot read FMU {path}: {exc}") from None
         result[comp] = files[path]
     return result

@@ -14,6 +14,8 @@ from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
+from kneecosim.orchestration.master.fmu_file import is_unreadable_fmu
+
 VERSIONED = ("numpy", "scipy", "fmpy", "pythonfmu", "daqp", "control", "matplotlib", "kneecosim")
 
 
@@ -151,12 +153,12 @@ def software_versions() -> list[tuple[str, str]]:
             rows.append((name, importlib.metadata.version(name)))
         except importlib.metadata.PackageNotFoundError:
             rows.append((name, "not installed"))
-    try:
-        from kneecosim.fmus.build import source_hash
+    from kneecosim.fmus.build import source_hash
 
+    try:
         rows.append(("FMU sources (sha256)", source_hash()[:16]))
-    except Exception:  # noqa: BLE001 - provenance only
-        pass
+    except OSError as exc:  # a source file unreadable: say so in the table
+        rows.append(("FMU sources (sha256)", f"not computed: {exc}"))
     rows.append(("git commit", _git_commit()))
     rows.append(("platform", f"{platform.platform()}, {os.cpu_count()} CPUs"))
     return rows
@@ -206,7 +208,10 @@ def run_parameters(run: Any, resolve: Any) -> list[dict[str, Any]]:
         try:
             path = run.scenario.resolve_fmu(comp.fmu) or resolve(comp.fmu)
             defaults = fmu_parameters(Path(path))
-        except Exception:  # noqa: BLE001 - provenance only: fall back to the scenario's
+        except Exception as exc:
+            if not is_unreadable_fmu(exc):
+                raise  # a bug, not a missing or broken FMU
+            # the run reports the FMU's own problem; here only the scenario's values are known
             defaults = [(k, "", "") for k in comp.parameters]
         cells = [
             {
