@@ -44,6 +44,13 @@ class Var:
 
     @property
     def kind(self) -> str:
+        """The FMI type of the variable, from its start value.
+
+        Returns
+        -------
+        str
+            ``"boolean"``, ``"integer"``, ``"real"`` or ``"string"``.
+        """
         if isinstance(self.start, bool):
             return "boolean"
         if isinstance(self.start, int):
@@ -54,6 +61,13 @@ class Var:
 
     @property
     def variability(self) -> str:
+        """The FMI variability: ``tunable`` or ``fixed`` for a parameter, else by type.
+
+        Returns
+        -------
+        str
+            ``"tunable"``, ``"fixed"``, ``"continuous"`` (reals) or ``"discrete"``.
+        """
         if self.causality == "parameter":
             return "tunable" if self.tunable else "fixed"
         return "continuous" if self.kind == "real" else "discrete"
@@ -176,19 +190,40 @@ class BlockAdapter(Fmi2Slave):
 
     @_guarded("setupExperiment")
     def setup_experiment(self, start_time: float, stop_time: Any, tolerance: Any) -> None:
+        """fmi2SetupExperiment: keep the start time (pythonfmu's own handling)."""
         super().setup_experiment(start_time, stop_time, tolerance)
 
     @_guarded("enterInitializationMode")
     def enter_initialization_mode(self) -> None:
+        """fmi2EnterInitializationMode: nothing to do; inputs and parameters may be set after it."""
         pass
 
     @_guarded("exitInitializationMode")
     def exit_initialization_mode(self) -> None:
+        """fmi2ExitInitializationMode: build the block (:meth:`setup`) and set its initial outputs."""
         self.setup()
         self._initialized, self._setup_key = True, self._parameter_key()
         self.initial_outputs()
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        """fmi2DoStep: advance the block from ``current_time`` by ``step_size``.
+
+        A block that failed once refuses every later step. An exception in :meth:`advance` is
+        logged with the instance and the time and answered with a failed step, never raised
+        into the host.
+
+        Parameters
+        ----------
+        current_time : float
+            The communication point the step starts at, s.
+        step_size : float
+            The communication step, s.
+
+        Returns
+        -------
+        bool
+            True if the step succeeded.
+        """
         if self._fault is not None:
             self.log(
                 f"{self.instance_name}: doStep at t={current_time:.6g} s refused after an "
@@ -205,38 +240,47 @@ class BlockAdapter(Fmi2Slave):
 
     @_guarded("terminate")
     def terminate(self) -> None:
+        """fmi2Terminate."""
         super().terminate()
 
     @_guarded("fmi2GetReal", lambda vrs: [math.nan] * len(vrs))
     def get_real(self, vrs: list[int]) -> list[float]:
+        """fmi2GetReal: the values of the last step (sample-and-hold); NaN if the call fails."""
         return super().get_real(vrs)
 
     @_guarded("fmi2GetInteger", lambda vrs: [0] * len(vrs))
     def get_integer(self, vrs: list[int]) -> list[int]:
+        """fmi2GetInteger: the values of the last step; 0 if the call fails."""
         return super().get_integer(vrs)
 
     @_guarded("fmi2GetBoolean", lambda vrs: [False] * len(vrs))
     def get_boolean(self, vrs: list[int]) -> list[bool]:
+        """fmi2GetBoolean: the values of the last step; False if the call fails."""
         return super().get_boolean(vrs)
 
     @_guarded("fmi2GetString", lambda vrs: [""] * len(vrs))
     def get_string(self, vrs: list[int]) -> list[str]:
+        """fmi2GetString: the values of the last step; empty if the call fails."""
         return super().get_string(vrs)
 
     @_guarded("fmi2SetReal")
     def set_real(self, vrs: list[int], values: list[float]) -> None:
+        """fmi2SetReal: set inputs or tunable parameters by value reference."""
         super().set_real(vrs, values)
 
     @_guarded("fmi2SetInteger")
     def set_integer(self, vrs: list[int], values: list[int]) -> None:
+        """fmi2SetInteger: set inputs or tunable parameters by value reference."""
         super().set_integer(vrs, values)
 
     @_guarded("fmi2SetBoolean")
     def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
+        """fmi2SetBoolean: set inputs or tunable parameters by value reference."""
         super().set_boolean(vrs, values)
 
     @_guarded("fmi2SetString")
     def set_string(self, vrs: list[int], values: list[str]) -> None:
+        """fmi2SetString: set inputs or tunable parameters by value reference."""
         super().set_string(vrs, values)
 
     # -- whole-state save and restore (FMI get/set FMU state) -------------------------------

@@ -81,6 +81,23 @@ def default_build_dir() -> Path:
 
 
 def adapter_class(name: str) -> type:
+    """The adapter class of a kneecosim FMU.
+
+    Parameters
+    ----------
+    name : str
+        An FMU name of :data:`ADAPTERS`, e.g. ``"KneeJoint"``.
+
+    Returns
+    -------
+    type
+        The :class:`~kneecosim.fmus.base.BlockAdapter` subclass.
+
+    Raises
+    ------
+    KeyError
+        For a name kneecosim does not build, listing the known ones.
+    """
     try:
         module_name, class_name = ADAPTERS[name].split(":")
     except KeyError:

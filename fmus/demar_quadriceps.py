@@ -26,6 +26,13 @@ from kneecosim.models.parameters import (
 
 
 class DemarQuadriceps(BlockAdapter):
+    """The quadriceps under electrical stimulation (DEMAR, [FES] eqs. 4 and 8) as an FMU.
+
+    Inputs: the pulse width and the knee state; output: the muscle torque. The variables,
+    with units and bounds, are the ``VARIABLES`` below; the model is
+    :class:`kneecosim.models.demar.DemarMuscle`.
+    """
+
     MODEL_DESCRIPTION = (
         "DEMAR (Bestel-Sorine) quadriceps under pulse-train electrical stimulation, [FES] eq. (4) "
         "(model='full': chemical control from each pulse) or eq. (8) (model='simplified'). "
@@ -87,6 +94,7 @@ class DemarQuadriceps(BlockAdapter):
     )
 
     def setup(self) -> None:
+        """Build the muscle model from the parameters."""
         self._muscle = DemarMuscle(
             self.model,
             dataclass_from_vars(self, DemarParams),
@@ -103,5 +111,6 @@ class DemarQuadriceps(BlockAdapter):
     initial_outputs = _publish
 
     def advance(self, t: float, h: float) -> None:
+        """Advance the muscle by one step and publish its torque."""
         self._muscle.step(t, h, self.pulse_width, self.phi, self.dphi)
         self._publish()

@@ -84,6 +84,12 @@ def _choice(table: dict, key: str, what: str):
 
 
 class EmgTorqueEstimator(BlockAdapter):
+    """The [AAN] real-time EMG-driven knee torque estimator as an FMU.
+
+    Inputs: the EMG channels and the knee state; outputs: the estimated torque, its desired
+    value and the muscle activations. The model is :mod:`kneecosim.models.emg_estimator`.
+    """
+
     MODEL_DESCRIPTION = (
         "[AAN] real-time EMG-driven knee torque estimator: causal EMG processing (30 Hz "
         "high-pass, rectification, 2 Hz low-pass, MVC normalisation), activation dynamics "
@@ -159,6 +165,7 @@ class EmgTorqueEstimator(BlockAdapter):
     )
 
     def setup(self) -> None:
+        """Build the estimator from the parameters."""
         self._emg_names = [f"emg_{k}" for k in range(1, N_CHANNELS + 1)]
         self._act_names = [f"a_{m}" for m in MUSCLE_NAMES]
         self._set_activations = attribute_setter(self._act_names)
@@ -176,6 +183,7 @@ class EmgTorqueEstimator(BlockAdapter):
         self._read_emg = getter if used > 1 else (lambda adapter: (getter(adapter),))
 
     def advance(self, t: float, h: float) -> None:
+        """Process one EMG sample and publish the torque estimate and the activations."""
         emg = list(self._read_emg(self))
         self.tau_h, self.tau_hd, activations = self._est.update(h, emg, self.phi, self.dphi)
         self._set_activations(self, activations.tolist())  # Python floats, as float() gives

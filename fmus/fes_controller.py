@@ -35,6 +35,13 @@ _P = DEFAULT_POLE_PLACEMENT.poles
 
 
 class FesController(BlockAdapter):
+    """The [FES] stimulation controller (IOFL with MPC or pole placement) as an FMU.
+
+    Inputs: the knee state and the reference; outputs: the recruitment command ``alpha``, the
+    linearised input ``v`` and a fault flag. Stepped at its control period ``Ts``; the law is
+    :class:`kneecosim.models.fes_controller.FesControlLaw`.
+    """
+
     MODEL_DESCRIPTION = (
         "[FES] stimulation controller: exact input-output feedback linearisation of the "
         "simplified knee-quadriceps model (eq. 8) with MPC (eqs. 19-20, DAQP QP solver) or pole "
@@ -170,6 +177,7 @@ class FesController(BlockAdapter):
     )
 
     def setup(self) -> None:
+        """Build the control law from the parameters."""
         self._law = FesControlLaw(
             mode=self.mode,
             use_observer=bool(self.use_observer),
@@ -185,6 +193,7 @@ class FesController(BlockAdapter):
         self._law.reset(self.phi0)
 
     def advance(self, t: float, h: float) -> None:
+        """One control period: read the inputs, solve, publish the stimulation."""
         if abs(h - self.Ts) > 1e-9 * max(1.0, self.Ts):
             raise ValueError(
                 f"communication step {h} s differs from the control period Ts = {self.Ts} s; "

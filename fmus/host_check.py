@@ -52,6 +52,7 @@ class RuntimeSettings:
         }
 
     def shell_lines(self) -> list[str]:
+        """The environment as ``export NAME=value`` lines for a POSIX shell."""
         return [f"export {k}={shlex.quote(v)}" for k, v in self.environment().items()]
 
 
@@ -115,6 +116,18 @@ def check_imports(settings: RuntimeSettings) -> tuple[bool, str]:
 
 
 def check_libpython(settings: RuntimeSettings) -> tuple[bool, str]:
+    """Whether this Python's shared libpython loads and exports ``Py_InitializeEx``.
+
+    Parameters
+    ----------
+    settings : RuntimeSettings
+        The Python an FMU is to load.
+
+    Returns
+    -------
+    tuple of (bool, str)
+        Whether a non-Python host can start this Python, and the reason in one line.
+    """
     if settings.libpython is None:
         return False, (
             "this Python has no shared libpython (built without --enable-shared): a non-Python "

@@ -12,6 +12,12 @@ _P = FES_HEALTHY
 
 
 class KneeJoint(BlockAdapter):
+    """The knee joint plant (docs/physics.md §1) as an FMU.
+
+    Inputs: the muscle, orthosis and disturbance torques; outputs: the knee angle and
+    velocity. The model is :mod:`kneecosim.models.knee` (RK4, hard stops).
+    """
+
     MODEL_DESCRIPTION = (
         "Knee joint plant J phi'' = tau_g cos(phi) - B phi' - K (phi - phi_r) - tau_ext with hard "
         "stops (docs/physics.md §1). phi is knee flexion (0 = full extension); torques are "
@@ -34,6 +40,7 @@ class KneeJoint(BlockAdapter):
     )
 
     def setup(self) -> None:
+        """Build the plant from the parameters."""
         self._params = KneeParams(
             J=self.J,
             tau_g=self.tau_g,
@@ -47,9 +54,11 @@ class KneeJoint(BlockAdapter):
         )
 
     def initial_outputs(self) -> None:
+        """Publish the initial state ``phi0`` and ``dphi0``."""
         self.phi, self.dphi = float(self.phi0), float(self.dphi0)
 
     def advance(self, t: float, h: float) -> None:
+        """Integrate the plant over one step with the summed input torque."""
         tau = self.tau_muscle + self.tau_orthosis + self.tau_disturbance
         if not math.isfinite(tau):
             raise ValueError(f"non-finite input torque {tau} N m")

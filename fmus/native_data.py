@@ -40,6 +40,7 @@ def c_array(values: Iterable) -> str:
 
 
 def c_names(names: Sequence[str]) -> str:
+    """A C initialiser of string literals, e.g. ``{"a", "b"}``."""
     return "{" + ", ".join(f'"{n}"' for n in names) + "}"
 
 
@@ -89,6 +90,20 @@ def emg_filter_data() -> list[str]:
 
 
 def header(name: str, lines: list[str]) -> str:
+    """A generated C header: an include guard around ``lines``.
+
+    Parameters
+    ----------
+    name : str
+        The header's stem, which names the guard.
+    lines : list of str
+        The C declarations.
+
+    Returns
+    -------
+    str
+        The header's text.
+    """
     guard = f"{name.upper()}_DATA_H"
     body = "\n".join(lines)
     return (

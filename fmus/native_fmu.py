@@ -65,6 +65,7 @@ def platform_folder(fmi_version: str = "2.0") -> str:
 
 
 def shared_library_suffix() -> str:
+    """The file suffix of a shared library on this platform (``.so``, ``.dylib``, ``.dll``)."""
     return {"Darwin": ".dylib", "Windows": ".dll"}.get(platform.system(), ".so")
 
 

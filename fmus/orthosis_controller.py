@@ -16,6 +16,12 @@ _G = DEFAULT_AAN_GAINS
 
 
 class OrthosisController(BlockAdapter):
+    """The [AAN] assistance-as-needed orthosis controller (eq. 11) as an FMU.
+
+    Inputs: the knee state, the reference and the wearer's estimated torque; output: the
+    orthosis torque. The law is :class:`kneecosim.models.aan.AanController`.
+    """
+
     MODEL_DESCRIPTION = (
         "[AAN] assistance-as-needed orthosis controller: passivity-based law with the adaptive "
         "lambda of eq. (11), lambda = lambda0 (1 + K1|e|) / (1 + K2|tau_h - tau_hd|), "
@@ -88,6 +94,7 @@ class OrthosisController(BlockAdapter):
     )
 
     def setup(self) -> None:
+        """Build the control law from the parameters."""
         self._law = AanController(
             dataclass_from_vars(self, KneeParams),
             dataclass_from_vars(self, AanGains),
@@ -95,6 +102,7 @@ class OrthosisController(BlockAdapter):
         )
 
     def advance(self, t: float, h: float) -> None:
+        """One step of the law: publish the torque, lambda, the sliding variable and the fault flag."""
         self.tau_e, self.lam, self.s, self.fault = self._law.update(
             t,
             h,

@@ -25,6 +25,8 @@ def _params(block: BlockAdapter) -> OrthosisHardwareParams:
 
 
 class OrthosisEncoder(BlockAdapter):
+    """The orthosis encoder ([AAN] IV) as an FMU: the knee angle with noise, quantised."""
+
     MODEL_DESCRIPTION = (
         "Orthosis encoder ([AAN] IV: incremental encoder, velocity derived numerically): the "
         "knee angle plus seeded white noise, quantised to counts_per_rev counts per revolution; "
@@ -72,14 +74,17 @@ class OrthosisEncoder(BlockAdapter):
     )
 
     def setup(self) -> None:
+        """Build the encoder from the parameters and its seed."""
         self._encoder = Encoder(_params(self), int(self.seed))
         self._encoder.reset(self.phi0)
 
     def initial_outputs(self) -> None:
+        """Publish the quantised initial angle and zero velocity."""
         self.phi_measured = self._encoder.quantise(float(self.phi0))
         self.dphi_measured = 0.0
 
     def advance(self, t: float, h: float) -> None:
+        """Measure the knee state over one step."""
         if not (math.isfinite(self.phi) and math.isfinite(self.dphi)):
             raise ValueError(f"non-finite knee state phi={self.phi}, dphi={self.dphi}")
         self._encoder.step(h, self.phi, self.dphi)
@@ -88,6 +93,8 @@ class OrthosisEncoder(BlockAdapter):
 
 
 class OrthosisMotor(BlockAdapter):
+    """The orthosis motor ([AAN] IV) as an FMU: delay, torque bandwidth and friction."""
+
     MODEL_DESCRIPTION = (
         "Orthosis motor ([AAN] IV: Maxon BLDC with EPOS current regulator): the command "
         "delayed delay_samples steps, through a first-order torque bandwidth, plus Coulomb "
@@ -156,9 +163,11 @@ class OrthosisMotor(BlockAdapter):
     )
 
     def setup(self) -> None:
+        """Build the motor from the parameters."""
         self._motor = Motor(_params(self))
 
     def advance(self, t: float, h: float) -> None:
+        """Apply the commanded torque over one step and publish the torque delivered."""
         self._motor.step(h, self.tau_command, self.dphi)
         self.tau_applied = self._motor.tau_applied
         self.tau_motor = self._motor.tau_motor

@@ -119,6 +119,22 @@ def python_settings() -> dict[str, Any]:
 
 
 def loader_config(token: str, module: str, class_name: str, settings: Mapping[str, Any]) -> str:
+    """The loader's configuration file: the Python that built the FMU and the slave to load.
+
+    Parameters
+    ----------
+    token : str
+        The FMU's GUID / instantiation token.
+    module, class_name : str
+        Where the slave class is, in the FMU's ``resources/``.
+    settings : Mapping
+        The Python's ``library``, ``home``, ``version`` and ``paths``.
+
+    Returns
+    -------
+    str
+        The text of ``resources/kneecosim_loader.txt``.
+    """
     lines = [
         "# kneecosim FMU loader: the Python that built this FMU (see docs/other_tools.md).",
         "# Overrides: KNEECOSIM_LIBPYTHON, KNEECOSIM_PYTHONHOME, KNEECOSIM_PYTHONPATH.",
@@ -139,6 +155,7 @@ def _native_bytes(name: str) -> bytes:
 
 
 def loader_sources(fmi_version: str) -> dict[str, bytes]:
+    """The C sources of the loader binary for one FMI version, by file name."""
     return {name: _native_bytes(name) for name in LOADER_FILES[fmi_version]}
 
 
@@ -235,6 +252,7 @@ def model_description(
 
 
 def generation_tool() -> str:
+    """The ``generationTool`` attribute of a built FMU's model description."""
     import pythonfmu
 
     from kneecosim import __version__

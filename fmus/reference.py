@@ -22,6 +22,12 @@ def parse_moves(text: str) -> tuple[tuple[float, float, float], ...]:
 
 
 class Reference(BlockAdapter):
+    """The knee angle reference (step, point-to-point, sinusoid, segments) as an FMU.
+
+    Outputs: the reference angle and its derivatives up to the third; the trajectories are
+    :mod:`kneecosim.models.reference`.
+    """
+
     MODEL_DESCRIPTION = (
         "Knee angle reference: step, smooth point-to-point (jerk-continuous), sinusoid or "
         "segments, with derivatives up to third order ("
@@ -56,6 +62,7 @@ class Reference(BlockAdapter):
     )
 
     def setup(self) -> None:
+        """Build the trajectory from the parameters."""
         self._ref = trajectories.Reference(
             kind=self.kind,
             initial=self.initial,
@@ -70,6 +77,7 @@ class Reference(BlockAdapter):
         )
 
     def setup_experiment(self, start_time: float, stop_time, tolerance) -> None:
+        """fmi2SetupExperiment: keep the start time, at which the initial outputs are taken."""
         self._start = start_time
 
     def _publish(self, t: float) -> None:
@@ -80,7 +88,9 @@ class Reference(BlockAdapter):
         self.phi_ref, self.dphi_ref, self.ddphi_ref, self.dddphi_ref = y0, y1, y2, y3
 
     def initial_outputs(self) -> None:
+        """Publish the reference at the start time."""
         self._publish(getattr(self, "_start", 0.0))
 
     def advance(self, t: float, h: float) -> None:
+        """Publish the reference at the end of the step."""
         self._publish(t + h)

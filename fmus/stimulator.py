@@ -9,6 +9,8 @@ from kneecosim.models.parameters import StimulationParams
 
 
 class Stimulator(BlockAdapter):
+    """An open-loop stimulator as an FMU: a recruitment step turned into a pulse width."""
+
     MODEL_DESCRIPTION = (
         "Open-loop stimulator: recruitment alpha_before until t_on, alpha_after from t_on "
         "(until t_off), converted to a pulse width by the inverse recruitment curve."
@@ -27,6 +29,7 @@ class Stimulator(BlockAdapter):
     )
 
     def setup(self) -> None:
+        """Read the stimulation parameters."""
         self._stim = dataclass_from_vars(self, StimulationParams)
 
     def _publish(self, t: float) -> None:
@@ -35,7 +38,9 @@ class Stimulator(BlockAdapter):
         self.alpha = recruitment(self.pulse_width, self._stim)
 
     def initial_outputs(self) -> None:
+        """Publish the stimulation at t = 0."""
         self._publish(0.0)
 
     def advance(self, t: float, h: float) -> None:
+        """Publish the stimulation at the end of the step."""
         self._publish(t + h)

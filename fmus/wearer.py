@@ -52,6 +52,12 @@ def parse_schedule(text: str) -> tuple[person.IntentionWindow, ...]:
 
 
 class Wearer(BlockAdapter):
+    """The simulated wearer of the orthosis as an FMU: intention, torque and EMG.
+
+    Inputs: the knee state; outputs: the wearer's torque, its desired value and the EMG
+    channels. The model is :class:`kneecosim.models.wearer.SimulatedWearer`.
+    """
+
     MODEL_DESCRIPTION = (
         "Simulated wearer of the knee orthosis: an intention schedule (passive, contributing a "
         "share of the torque the desired trajectory needs, resisting) sets the neural "
@@ -116,6 +122,7 @@ class Wearer(BlockAdapter):
     )
 
     def setup(self) -> None:
+        """Build the wearer from the parameters."""
         self._emg_names = [f"emg_{k}" for k in range(1, N_CHANNELS + 1)]
         self._set_emg = attribute_setter(self._emg_names)
         self._person = person.SimulatedWearer(
@@ -132,6 +139,7 @@ class Wearer(BlockAdapter):
         )
 
     def advance(self, t: float, h: float) -> None:
+        """One step of the wearer: publish its torque and its EMG."""
         self.tau, self.tau_d, emg = self._person.step(t, h, self.phi, self.dphi)
         self.tau_intended = self._person.intended_last
         self._set_emg(self, map(float, emg))

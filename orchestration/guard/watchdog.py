@@ -51,6 +51,19 @@ class RunGuard:
         self._thread: threading.Thread | None = None
 
     def start(self, hang_result: Callable[[], Any], on_hang: Any) -> None:
+        """Install the stop-signal handlers and, with a timeout, start the step watchdog thread.
+
+        Only from the main thread (signals can be handled there only); from any other thread this
+        does nothing.
+
+        Parameters
+        ----------
+        hang_result : callable
+            What the run reports when a step hangs in native code; passed to ``on_hang``.
+        on_hang : callable or None
+            Called as ``on_hang(hang_result)`` from the watchdog thread once a step overruns
+            the timeout by the grace period (stuck where SIGALRM cannot reach it).
+        """
         if threading.current_thread() is not threading.main_thread():
             return
         for sig in STOP_SIGNALS:
@@ -67,6 +80,7 @@ class RunGuard:
         self._thread.start()
 
     def close(self) -> None:
+        """Stop the watchdog thread and restore the signal handlers :meth:`start` replaced."""
         self._done.set()
         if self._thread is not None:
             self._thread.join()

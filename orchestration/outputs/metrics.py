@@ -91,37 +91,45 @@ def overshoot(spec: Metric, data: Arrays) -> float:
 
 
 def rms_error(spec: Metric, data: Arrays) -> float:
+    """Root mean square of ``signal - reference`` over the run."""
     _, y, ref = _signals(spec, data)
     return float(np.sqrt(np.mean((y - _need_ref(spec, ref)) ** 2)))
 
 
 def max_abs_error(spec: Metric, data: Arrays) -> float:
+    """Largest ``|signal - reference|`` over the run."""
     _, y, ref = _signals(spec, data)
     return float(np.max(np.abs(y - _need_ref(spec, ref))))
 
 
 def final_error(spec: Metric, data: Arrays) -> float:
+    """``|signal - reference|`` at the last row."""
     _, y, ref = _signals(spec, data)
     return float(abs(y[-1] - _need_ref(spec, ref)[-1]))
 
 
 def maximum(spec: Metric, data: Arrays) -> float:
+    """Largest value of the signal."""
     return float(np.max(_signals(spec, data)[1]))
 
 
 def minimum(spec: Metric, data: Arrays) -> float:
+    """Smallest value of the signal."""
     return float(np.min(_signals(spec, data)[1]))
 
 
 def max_abs(spec: Metric, data: Arrays) -> float:
+    """Largest ``|signal|``."""
     return float(np.max(np.abs(_signals(spec, data)[1])))
 
 
 def mean(spec: Metric, data: Arrays) -> float:
+    """Mean of the signal over the rows."""
     return float(np.mean(_signals(spec, data)[1]))
 
 
 def final_value(spec: Metric, data: Arrays) -> float:
+    """Value of the signal at the last row."""
     return float(_signals(spec, data)[1][-1])
 
 

@@ -66,6 +66,19 @@ class Recorder:
         self._size += len(data)
 
     def __call__(self, row: list) -> None:
+        """Record one row: append it to results.csv as one whole line (and keep it if asked).
+
+        Parameters
+        ----------
+        row : list
+            The time, then one value per recorded variable.
+
+        Raises
+        ------
+        RecordingError
+            When the row cannot be written (a full disk, a file size limit); the file keeps its
+            whole rows only.
+        """
         if not self.count:
             self._text = any(isinstance(v, str) for v in row)
         if self._fd is not None:
@@ -114,6 +127,7 @@ class Recorder:
             self.rows = []
 
     def close(self) -> None:
+        """Close results.csv."""
         if self._fd is not None:
             os.close(self._fd)
             self._fd = None

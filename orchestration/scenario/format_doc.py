@@ -226,6 +226,18 @@ def reference() -> str:
 
 
 def main(argv: list[str]) -> int:
+    """Write the scenario format reference to FILE, or with ``--check`` compare it.
+
+    Parameters
+    ----------
+    argv : list of str
+        ``[--check] FILE``.
+
+    Returns
+    -------
+    int
+        0 when written or current, 1 when ``--check`` finds it stale, 2 for a usage error.
+    """
     check = "--check" in argv
     paths = [a for a in argv if a != "--check"]
     if len(paths) != 1:

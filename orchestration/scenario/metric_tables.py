@@ -152,6 +152,7 @@ class Criterion(FileModel):
 
     @property
     def bound_text(self) -> str:
+        """The criterion's bounds as text, e.g. ``">= 0.5 and <= 2"``."""
         parts = ([f">= {self.min:g}"] if self.min is not None else []) + (
             [f"<= {self.max:g}"] if self.max is not None else []
         )

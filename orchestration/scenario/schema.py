@@ -133,20 +133,24 @@ class Scenario(FileModel):
         return self
 
     def model_post_init(self, context: Any) -> None:
+        """Keep the file the scenario was read from (pydantic's hook; ``context["path"]``)."""
         if isinstance(context, dict) and context.get("path") is not None:
             self._path = Path(context["path"])
 
     # -- what the master and runner read ------------------------------------------------------
     @property
     def path(self) -> Path | None:
+        """The scenario file, or None for a scenario made in memory."""
         return self._path
 
     @property
     def where(self) -> str:
+        """The scenario's file as error messages name it (``<scenario>`` for one made in memory)."""
         return str(self._path) if self._path else "<scenario>"
 
     @property
     def name(self) -> str:
+        """The run's name: the case's name, else ``[simulation] name``, else the file's stem."""
         if self._run_name:
             return self._run_name
         if self.simulation.name:
@@ -155,35 +159,43 @@ class Scenario(FileModel):
 
     @property
     def description(self) -> str:
+        """``[simulation] description``."""
         return self.simulation.description
 
     @property
     def start_time(self) -> float:
+        """``[simulation] start_time``, s."""
         return self.simulation.start_time
 
     @property
     def stop_time(self) -> float:
+        """``[simulation] stop_time``, s."""
         return self.simulation.stop_time
 
     @property
     def step(self) -> float:
+        """``[simulation] step``: the base communication step, s."""
         return self.simulation.step
 
     @property
     def algorithm(self) -> str:
+        """``[simulation] algorithm``: ``"gauss-seidel"`` or ``"jacobi"``."""
         return self.simulation.algorithm
 
     @property
     def output_interval(self) -> float:
+        """The interval between recorded rows, s (the step unless ``output_interval`` is given)."""
         interval = self.simulation.output_interval
         return self.simulation.step if interval is None else interval
 
     @property
     def step_timeout(self) -> float | None:
+        """``[simulation] step_timeout``: the longest a single doStep may take, s (None: no limit)."""
         return self.simulation.step_timeout
 
     @property
     def order(self) -> list[str] | None:
+        """``[simulation] order``: the instances' stepping order, or None for the master's own."""
         return self.simulation.order
 
     def resolve_fmu(self, reference: str) -> Path | None:

@@ -90,13 +90,16 @@ class Connection(FileModel):
 
     @property
     def source_instance(self) -> str:
+        """The instance the connection reads from."""
         return self.source.split(".", 1)[0]
 
     @property
     def target_instance(self) -> str:
+        """The instance the connection writes to."""
         return self.target.split(".", 1)[0]
 
     def __str__(self) -> str:
+        """The connection as a scenario file writes it, ``"a.y -> b.u"``."""
         return f"{self.source} -> {self.target}"
 
 
@@ -134,6 +137,7 @@ class Case(FileModel):
 
     @property
     def display(self) -> str:
+        """The case's label, else its name."""
         return self.label if self.label is not None else self.name
 
 
@@ -176,6 +180,7 @@ class Plot(FileModel):
 
     @property
     def signals(self) -> list[str]:
+        """Every signal the figure's panels plot, in panel order."""
         return [s for p in self.panels for s in p.signals]
 
     def layout(self) -> dict[str, Any]:

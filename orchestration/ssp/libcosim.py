@@ -32,6 +32,7 @@ class LibcosimError(RuntimeError):
 
 
 def libcosim_available() -> bool:
+    """Whether libcosimpy can be imported here (libcosim has x86_64 wheels only)."""
     try:
         import libcosimpy.CosimExecution  # noqa: F401
     except Exception:  # noqa: BLE001 - any import failure means "not usable here"

@@ -39,6 +39,13 @@ _MAX_HANDSHAKE_BYTES = 1 << 20
 
 
 def handshake_timeout() -> float:
+    """How long a ``--scheduler`` may take to answer with a Dask handshake, s.
+
+    Returns
+    -------
+    float
+        ``KNEECOSIM_SCHEDULER_TIMEOUT`` when it is a number in (0, 30], else the default.
+    """
     try:
         value = float(os.environ.get("KNEECOSIM_SCHEDULER_TIMEOUT", HANDSHAKE_TIMEOUT))
     except ValueError:

@@ -63,6 +63,23 @@ def prepare_fmus(base: Scenario, out: Path, resolve: Callable[[str], Path]) -> d
 
 
 def fmu_variables(paths: dict[str, str]) -> dict[str, dict[str, Any]]:
+    """The variables of each component's FMU, each FMU file read once.
+
+    Parameters
+    ----------
+    paths : dict of str to str
+        Component name to FMU path.
+
+    Returns
+    -------
+    dict
+        Component name to its variables by name.
+
+    Raises
+    ------
+    ScenarioError
+        When a file is not a readable FMU (exit status 2).
+    """
     from kneecosim.orchestration.master.fmu_file import FmuFile, is_unreadable_fmu
 
     files: dict[str, Any] = {}
@@ -82,6 +99,22 @@ def fmu_variables(paths: dict[str, str]) -> dict[str, dict[str, Any]]:
 def write_manifest(
     out: Path, spec: SweepSpec, cases: list[SweepCase], paths: dict[str, str]
 ) -> None:
+    """Write ``sweep.json``: the sweep, its cases and the hashes of the FMUs it runs.
+
+    A sweep resumed into the same folder checks these, so that it does not mix runs of
+    different FMUs or cases.
+
+    Parameters
+    ----------
+    out : Path
+        The sweep's output folder.
+    spec : SweepSpec
+        The sweep file.
+    cases : list of SweepCase
+        Every run of the sweep.
+    paths : dict of str to str
+        Component name to FMU path.
+    """
     from kneecosim import __version__
 
     hashes = {Path(p).name: _sha256(Path(p)) for p in sorted(set(paths.values()))}

@@ -92,6 +92,28 @@ __all__ = ["SweepReport", "expand_cases", "load_sweep", "plot_sweep", "run_sweep
 
 @dataclass
 class SweepReport:
+    """What a sweep did: its counts by status, its figure and every run's record.
+
+    Attributes
+    ----------
+    name : str
+        The sweep's name.
+    out : Path
+        Its output folder.
+    runs, ok, failed : int
+        Runs in the sweep, finished ok, failed.
+    skipped : int
+        Runs finished by an earlier invocation (resumed).
+    pending : int
+        Runs not finished (interrupted, or lost with a worker: retried next time).
+    interrupted : bool
+        Whether Ctrl-C or a stop signal ended the sweep.
+    figure : Path or None
+        The sweep's figure, if one was drawn.
+    records : dict
+        Run id to its row of runs.csv.
+    """
+
     name: str
     out: Path
     runs: int

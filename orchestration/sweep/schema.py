@@ -94,10 +94,12 @@ class SweepParameter(FileModel):
 
     @property
     def kind(self) -> str:
+        """How the parameter varies: ``"normal"``, ``"uniform"`` or ``"values"`` (a list or a grid)."""
         return "normal" if self.normal else "uniform" if self.uniform else "values"
 
     @property
     def random(self) -> bool:
+        """Whether the parameter is drawn at random (normal or uniform)."""
         return self.kind != "values"
 
     @property
@@ -111,6 +113,7 @@ class SweepParameter(FileModel):
 
     @property
     def options(self) -> dict[str, float]:
+        """The distribution's options (mean, std, low, high, ...) as given."""
         table = self.normal or self.uniform
         return {} if table is None else table.model_dump(exclude_none=True)
 
@@ -185,47 +188,58 @@ class SweepSpec(FileModel):
         return self
 
     def model_post_init(self, context: Any) -> None:
+        """Keep the file the sweep was read from (pydantic's hook; ``context["path"]``)."""
         if isinstance(context, dict) and context.get("path") is not None:
             self._path = Path(context["path"])
 
     @property
     def path(self) -> Path:
+        """The sweep file."""
         return self._path
 
     @property
     def name(self) -> str:
+        """``[sweep] name``, else the file's stem."""
         return self.sweep.name or self._path.stem
 
     @property
     def description(self) -> str:
+        """``[sweep] description``."""
         return self.sweep.description
 
     @property
     def base(self) -> Path:
+        """The base scenario, resolved against the sweep file's folder."""
         return (self._path.parent / self.sweep.base).resolve()
 
     @property
     def samples(self) -> int:
+        """``[sweep] samples``: draws per grid point (1 without random parameters)."""
         return 1 if self.sweep.samples is None else self.sweep.samples
 
     @property
     def seed(self) -> int:
+        """``[sweep] seed`` (0 if not given)."""
         return 0 if self.sweep.seed is None else self.sweep.seed
 
     @property
     def fixed(self) -> dict[str, Any]:
+        """``[sweep] set``: parameter values every run shares."""
         return dict(self.sweep.set)
 
     @property
     def stop_time(self) -> float | None:
+        """``[sweep] stop_time``, overriding the scenario's; None keeps it."""
         return self.sweep.stop_time
 
     @property
     def output_interval(self) -> float | None:
+        """``[sweep] output_interval``, overriding the scenario's; None keeps it."""
         return self.sweep.output_interval
 
     @property
     def isolation(self) -> str:
+        """``[sweep] isolation``: ``"worker"`` (runs share a Dask worker) or ``"process"``."""
         return self.sweep.isolation
 
 
@@ -238,6 +252,20 @@ def load_sweep(path: str | Path) -> SweepSpec:
 
 @dataclass(frozen=True)
 class SweepCase:
+    """One run of a sweep.
+
+    Attributes
+    ----------
+    run_id : str
+        Its folder name under ``runs/`` and its row in runs.csv.
+    sample : int
+        The draw's number at its grid point.
+    values : dict
+        Varied parameter to value, in the sweep file's order.
+    group : str
+        The grid point, e.g. ``"controller.mode=mpc"`` (``""`` without a grid).
+    """
+
     run_id: str
     sample: int
     values: dict[str, Any]  # varied parameter -> value, in the sweep file's order
