@@ -53,7 +53,11 @@ RUNTIME_FILES = (
 
 @dataclass(frozen=True)
 class Twin:
-    """A native twin: its FMU name, the Python FMU it mirrors and its C source file."""
+    """A native twin: its FMU name, the Python FMU it mirrors and its C source file.
+
+    ``source`` is a file name in ``fmus/native/`` for kneecosim's own twins, or the path of
+    your own C source (an absolute path: see docs/write_a_block.md).
+    """
 
     name: str
     python_fmu: str
@@ -94,6 +98,12 @@ def native_swaps() -> dict[str, str]:
 def native_source(filename: str) -> bytes:
     """Bytes of a file of ``kneecosim.fmus.native`` (found through importlib.resources)."""
     return importlib.resources.files("kneecosim.fmus.native").joinpath(filename).read_bytes()
+
+
+def twin_source(twin: Twin) -> bytes:
+    """The twin's C source: your own file (an absolute path) or one of ``fmus/native/``."""
+    path = Path(twin.source)
+    return path.read_bytes() if path.is_absolute() else native_source(twin.source)
 
 
 def _c_identifier(adapter: type, name: str) -> str:
@@ -186,7 +196,7 @@ def numpy_random_library() -> tuple[Path, Path]:
 
 def source_digest(twin: Twin, adapter: type) -> str:
     """sha256 of what the twin is built from: its C source, the runtime, its generated header."""
-    digest = hashlib.sha256(native_source(twin.source))
+    digest = hashlib.sha256(twin_source(twin))
     for name in RUNTIME_FILES:
         digest.update(native_source(name))
     digest.update(variables_header(adapter, twin.name, "").encode())
@@ -208,30 +218,54 @@ def data_header(twin: Twin) -> str:
     return make() if make is not None else ""
 
 
-def build_twin_fmu(name: str, adapter: type, fmu_path: Path, fmi_version: str = "2.0") -> Path:
-    """Compile the twin ``name`` with its adapter's generated header into ``fmu_path``: an FMI
-    2.0 FMU, or with ``fmi_version="3.0"`` the same C source as an FMI 3.0 FMU (``-DTWIN_FMI3``,
-    the FMI 3.0 functions a twin does not offer from a stub, as the Python FMUs' loader)."""
+def build_twin_fmu(
+    name: str, adapter: type, fmu_path: Path, fmi_version: str = "2.0", twin: Twin | None = None
+) -> Path:
+    """Compile a native twin with its adapter's generated header into an FMU.
+
+    Parameters
+    ----------
+    name : str
+        The twin's FMU name (its model identifier), e.g. ``"StimulatorC"``.
+    adapter : type
+        The Python adapter whose ``Var`` declarations the twin implements.
+    fmu_path : Path
+        Where to write the FMU.
+    fmi_version : str
+        ``"2.0"``, or ``"3.0"`` for the same C source as an FMI 3.0 FMU (``-DTWIN_FMI3``; the
+        FMI 3.0 functions a twin does not offer come from a stub, as in the Python FMUs'
+        loader).
+    twin : Twin, optional
+        Your own twin (its ``source`` an absolute path); by default kneecosim's twin ``name``.
+
+    Returns
+    -------
+    Path
+        ``fmu_path``.
+    """
     from kneecosim.fmus.python_fmu import FMI3_UNSUPPORTED
 
     fmi3 = str(fmi_version).startswith("3")
-    twin = KNEE_JOINT_TWIN if name == KNEE_JOINT_TWIN.name else TWINS[name]
+    if twin is None:
+        twin = KNEE_JOINT_TWIN if name == KNEE_JOINT_TWIN.name else TWINS[name]
     key = f"kneecosim:{name}:{source_digest(twin, adapter)}"
     guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"{key}:fmi3" if fmi3 else key))
     with tempfile.TemporaryDirectory(prefix=f"kneecosim_{name}_") as tmp:
         work = Path(tmp)
-        files = []
-        for filename in (twin.source, *RUNTIME_FILES):
+        source = work / Path(twin.source).name
+        source.write_bytes(twin_source(twin))
+        files = [source]
+        for filename in RUNTIME_FILES:
             (work / filename).write_bytes(native_source(filename))
             files.append(work / filename)
-        header = work / f"{Path(twin.source).stem}_vars.h"
+        header = work / f"{source.stem}_vars.h"
         header.write_text(variables_header(adapter, name, guid))
         generated = [header]
         data = data_header(twin)
         if data:
-            generated.append(work / f"{Path(twin.source).stem}_data.h")
+            generated.append(work / f"{source.stem}_data.h")
             generated[-1].write_text(data)
-        inputs, include_dirs = [work / twin.source], [work]
+        inputs, include_dirs = [source], [work]
         if fmi3:
             generated.append(work / "twin_fmi3_stubs.c")
             generated[-1].write_text(stub_source(FMI3_UNSUPPORTED))
