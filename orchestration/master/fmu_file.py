@@ -171,6 +171,7 @@ class FmuFile:
 
     @property
     def model_identifier(self) -> str:
+        """The FMU's co-simulation model identifier (its binary's name)."""
         return self.description.coSimulation.modelIdentifier
 
     def unzip(self) -> str:

@@ -126,4 +126,5 @@ def stepping_order(
 
 
 def describe_order(order: list[Any]) -> str:
+    """A stepping order as text, ``"a -> b -> c"``, for messages."""
     return " -> ".join(getattr(c, "name", str(c)) for c in order)

@@ -32,6 +32,7 @@ class Component:
 
     @property
     def fmi3(self) -> bool:
+        """Whether the component's FMU is an FMI 3.0 one."""
         return self.fmu.fmi_version.startswith("3")
 
 

@@ -25,9 +25,22 @@ class Manipulator:
     """Base manipulator: ``apply(t)`` at the grid point ``t``; returns the next time it needs."""
 
     def next_time(self) -> float:
+        """The next simulated time this manipulator needs the system, s (inf: never)."""
         return math.inf
 
     def apply(self, t: float) -> float:
+        """Act at the grid point ``t``.
+
+        Parameters
+        ----------
+        t : float
+            The communication point, s.
+
+        Returns
+        -------
+        float
+            The next time it needs the system, s (``-inf``: at every step; ``inf``: never again).
+        """
         return self.next_time()
 
 
@@ -40,11 +53,13 @@ class ScheduledEvents(Manipulator):
         self.index = 0
 
     def next_time(self) -> float:
+        """The time of the next event not yet applied (less the tolerance), s; inf after the last."""
         if self.index < len(self.events):
             return self.events[self.index].time - EVENT_TOLERANCE
         return math.inf
 
     def apply(self, t: float) -> float:
+        """Apply every event due at the grid point ``t``, in time order; the next event's time."""
         events = self.events
         while self.index < len(events) and events[self.index].time <= t + EVENT_TOLERANCE:
             for instance, variable, value in events[self.index].values:
@@ -64,9 +79,11 @@ class Overrides(Manipulator):
         self.values, self.setter, self.start = list(values), setter, start
 
     def next_time(self) -> float:
+        """``start`` while there are values to hold, else inf."""
         return self.start if self.values else math.inf
 
     def apply(self, t: float) -> float:
+        """Set every held value; ``-inf``, so that the loop calls again before the next step."""
         for instance, variable, value in self.values:
             self.setter(instance, variable, value)
         return -math.inf  # again at the next step
