@@ -84,6 +84,7 @@ base = "{base}"
 samples = {samples}
 seed = 2012
 output_interval = 0.01
+cases = ["mpc", "pole_placement"]
 
 [[parameters]]
 name = "knee.B"
@@ -92,10 +93,6 @@ normal = {{ relative_sd = 0.064845 }}
 [[parameters]]
 name = "knee.J"
 normal = {{ relative_sd = 0.10 }}
-
-[[parameters]]
-name = "controller.mode"
-values = ["mpc", "pole_placement"]
 """
 
 
