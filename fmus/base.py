@@ -200,7 +200,7 @@ class BlockAdapter(Fmi2Slave):
 
     @_guarded("exitInitializationMode")
     def exit_initialization_mode(self) -> None:
-        """fmi2ExitInitializationMode: build the block (:meth:`setup`) and set its initial outputs."""
+        """fmi2ExitInitializationMode: build the block (:meth:`setup`), set its initial outputs."""
         self.setup()
         self._initialized, self._setup_key = True, self._parameter_key()
         self.initial_outputs()

@@ -102,7 +102,7 @@ class OrthosisController(BlockAdapter):
         )
 
     def advance(self, t: float, h: float) -> None:
-        """One step of the law: publish the torque, lambda, the sliding variable and the fault flag."""
+        """One step of the law: publish the torque, lambda, the sliding variable, the fault flag."""
         self.tau_e, self.lam, self.s, self.fault = self._law.update(
             t,
             h,

@@ -190,7 +190,7 @@ class Scenario(FileModel):
 
     @property
     def step_timeout(self) -> float | None:
-        """``[simulation] step_timeout``: the longest a single doStep may take, s (None: no limit)."""
+        """``[simulation] step_timeout``: the longest one doStep may take, s (None: no limit)."""
         return self.simulation.step_timeout
 
     @property

@@ -95,7 +95,7 @@ class SweepParameter(FileModel):
 
     @property
     def kind(self) -> str:
-        """How the parameter varies: ``"normal"``, ``"uniform"`` or ``"values"`` (a list or a grid)."""
+        """How the parameter varies: ``"normal"``, ``"uniform"`` or ``"values"`` (list or grid)."""
         return "normal" if self.normal else "uniform" if self.uniform else "values"
 
     @property
