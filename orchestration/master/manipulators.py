@@ -53,7 +53,7 @@ class ScheduledEvents(Manipulator):
         self.index = 0
 
     def next_time(self) -> float:
-        """The time of the next event not yet applied, less the tolerance, s (inf after the last)."""
+        """The next event's time less the tolerance, s (inf after the last event)."""
         if self.index < len(self.events):
             return self.events[self.index].time - EVENT_TOLERANCE
         return math.inf
