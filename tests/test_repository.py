@@ -14,8 +14,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PHYSICS = ROOT / "docs" / "physics.md"
 CITATION = re.compile(r"docs/physics\.md §(\d+[a-z]?)")
 SOURCE_SUFFIXES = {".py", ".md", ".toml", ".c", ".h", ".html", ".j2", ".cff"}
-#: An issue number no reader can open ("issue 13", "issues 11 and 12", "issue13"); an
-#: upstream reference with its repository (libcosim#741) is fine.
+#: An issue number no reader can open (the word issue, or issues, then a number, with a space,
+#: an underscore or nothing between); an upstream reference with its repository is fine.
 ISSUE_NUMBER = re.compile(r"\b[Ii]ssues? [0-9]+|[Ii]ssue_?[0-9]")
 #: A lab notebook's marks in a reference doc: a date, a clock time, a load average.
 NOTEBOOK = re.compile(r"\b20[0-9]{2}-[0-9]{2}-[0-9]{2}\b|\b[0-9]{1,2}:[0-9]{2} UTC\b|load average")
@@ -116,13 +116,16 @@ def issue_numbers(files: list[Path]) -> list[str]:
 
 
 def test_no_issue_numbers_anywhere_in_the_tree(tmp_path):
-    files = [p for p in _tracked_text_files() if p.name != "test_repository.py"]
+    files = _tracked_text_files()
     files += [p for p in (ROOT / "bench").rglob("*") if p.is_file() and p.suffix == ".txt"]
     assert len(files) > 100
     assert issue_numbers(files) == []
     assert not [p for p in ROOT.rglob("*") if ISSUE_NUMBER.search(p.name) and ".git" not in p.parts]
     sample = tmp_path / "x.py"
-    sample.write_text("# fixed in issue 13\n# see libcosim#741\n# bench/reliability_issue13.py\n")
+    n = 13  # the samples are built, so that this file holds no issue number itself
+    sample.write_text(
+        f"# fixed in issue {n}\n# see libcosim#741\n# bench/reliability_issue{n}.py\n"
+    )
     assert issue_numbers([sample]) == ["x.py:1", "x.py:3"]
 
 
