@@ -57,16 +57,19 @@ def _assert_all_ok(tallies) -> None:
     assert all(t.runs == CYCLES for t in tallies.values())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", ["2", "3"])
 def test_every_fmu_cycles_in_a_c_host_with_an_empty_environment(version, fmus, build_dir):
     _assert_all_ok(run_cycles("c", fmus[version], CYCLES, build_dir))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", ["2", "3"])
 def test_every_fmu_cycles_in_fmpy(version, fmus):
     _assert_all_ok(run_cycles("fmpy", fmus[version], CYCLES))
 
 
+@pytest.mark.slow
 def test_every_fmi2_fmu_cycles_in_libcosim(fmus):
     pytest.importorskip("libcosimpy")
     _assert_all_ok(run_cycles("libcosim", fmus["2"], CYCLES))

@@ -177,6 +177,7 @@ def controller(request: pytest.FixtureRequest):
     ctl.free()
 
 
+@pytest.mark.slow
 def test_controller_stays_in_bounds_whatever_its_inputs(controller: Controller) -> None:
     @settings(
         max_examples=EXAMPLES,

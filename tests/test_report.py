@@ -43,11 +43,13 @@ def _sections(page: str) -> dict[str, str]:
     return dict(found)
 
 
+@pytest.mark.slow
 def test_every_run_completes(report):
     _, code, _ = report
     assert code == 0
 
 
+@pytest.mark.slow
 def test_page_is_self_contained(report):
     _, _, page = report
     sources = re.findall(r"""\b(?:src|href)\s*=\s*["']([^"']*)["']""", page)
@@ -56,6 +58,7 @@ def test_page_is_self_contained(report):
     assert "<link" not in page and "<script" not in page
 
 
+@pytest.mark.slow
 def test_every_figure_embedded_and_drawn(report):
     _, _, page = report
     images = re.findall(r"<img [^>]*src=\"data:image/png;base64,([^\"]+)\"", page)
@@ -74,6 +77,7 @@ def test_every_figure_embedded_and_drawn(report):
         assert len(np.unique(rgb.reshape(-1, 3), axis=0)) > 50
 
 
+@pytest.mark.slow
 def test_every_experiment_has_its_section(report):
     _, _, page = report
     sections = _sections(page)
@@ -94,6 +98,7 @@ def _criteria(page: str) -> dict[str, tuple[str, str]]:
     return {html.unescape(k): (html.unescape(v), m) for k, v, m in rows}
 
 
+@pytest.mark.slow
 def test_every_criterion_has_a_value_and_a_mark(report):
     out, code, page = report
     criteria = _criteria(page)
@@ -131,6 +136,7 @@ def test_every_criterion_has_a_value_and_a_mark(report):
     assert criteria["fes_step.mpc_faster"][1] == ("PASS" if faster else "FAIL")
 
 
+@pytest.mark.slow
 def test_parameters_and_versions(report):
     _, _, page = report
     text = html.unescape(page)
@@ -148,6 +154,7 @@ def test_parameters_and_versions(report):
         assert name in text, name
 
 
+@pytest.mark.slow
 def test_report_json_holds_every_row_as_the_runs_measured_it(report):
     out, _, page = report
     table = json.loads((out / "report.json").read_text(encoding="utf-8"))
@@ -166,6 +173,7 @@ def test_report_json_holds_every_row_as_the_runs_measured_it(report):
         assert row["value"] == measured["value"] and row["passed"] == measured["passed"], key
 
 
+@pytest.mark.slow
 def test_no_output_cites_an_issue(report):
     out, _, page = report
     texts = [page, (out / "report.json").read_text(encoding="utf-8")]
@@ -175,6 +183,7 @@ def test_no_output_cites_an_issue(report):
         assert "MODELS.md" not in text
 
 
+@pytest.mark.slow
 def test_fibre_length_table_flags_each_set(report):
     """docs/physics.md §4c: every muscle of the three sets, implausible ranges flagged, and the
     reasons for the wearer's set on the page."""
@@ -196,6 +205,7 @@ def test_unknown_experiment_is_bad_input(tmp_path, capsys):
     assert "fes_nonsense" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="Debian's chromium not installed")
 def test_chromium_renders_every_image(report, tmp_path):
     _, _, page = report

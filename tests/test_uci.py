@@ -204,6 +204,7 @@ def sitting_acceptance(summary: dict) -> bool:
     return bool(ok)
 
 
+@pytest.mark.slow
 def test_sitting_recording_meets_the_acceptance_on_both_halves(shipped_run):
     summary = shipped_run["5Nsen"]
     assert summary["posture"] == "sitting"
@@ -226,6 +227,7 @@ def test_acceptance_check_fails_on_emg_that_does_not_belong_to_the_movement(tmp_
     assert not sitting_acceptance(summary)
 
 
+@pytest.mark.slow
 def test_standing_recording_real_time_correlation_both_halves(shipped_run):
     """The UCI targets, standing: r >= 0.7 on the held-out half, both ways, with the labelled
     extension (causal fit + normalisation headroom, docs/identification.md §6b)."""
@@ -237,6 +239,7 @@ def test_standing_recording_real_time_correlation_both_halves(shipped_run):
     assert summary["halves"]["first"]["headroom"] == 2.0
 
 
+@pytest.mark.slow
 def test_plain_standing_estimator_is_reported_beside_the_extension(shipped_run):
     """The plain real-time estimator stays reported: fitted on the 1st half it meets r >= 0.7;
     fitted on the 2nd it does not (r 0.63 measured), and the summary says so."""
@@ -260,12 +263,14 @@ def test_standing_check_fails_on_emg_that_does_not_belong_to_the_movement(tmp_pa
     assert min(h["scores"]["rt_causal_headroom"]["scored"]["r"] for h in halves.values()) < 0.7
 
 
+@pytest.mark.slow
 def test_causal_headroom_extension_keeps_the_sitting_acceptance(shipped_run):
     for half in shipped_run["5Nsen"]["halves"].values():
         rt = half["scores"]["rt_causal_headroom"]["scored"]
         assert rt["r2"] >= 0.5 and rt["r"] >= 0.85
 
 
+@pytest.mark.slow
 def test_literature_set_is_shown_only_with_its_fitted_gain(shipped_run):
     for name in ("5Nsen", "5Npie"):
         for half in shipped_run[name]["halves"].values():
@@ -274,6 +279,7 @@ def test_literature_set_is_shown_only_with_its_fitted_gain(shipped_run):
             assert 0.0 <= half["literature_gain"] < 1.0
 
 
+@pytest.mark.slow
 def test_unidentifiable_parameters_are_flagged(shipped_run):
     for name, silent in (("5Nsen", "gain_flexors"), ("5Npie", "gain_extensors")):
         for half in shipped_run[name]["halves"].values():

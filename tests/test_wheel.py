@@ -16,6 +16,8 @@ import zipfile
 import pytest
 from wheel_install import build_wheel, clean_env, make_venv, run
 
+pytestmark = pytest.mark.slow  # every test shares the wheel build and venv install
+
 
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory) -> dict:
