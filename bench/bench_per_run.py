@@ -2,7 +2,7 @@
 side by side in one sitting; where the time of a case goes; long runs.
 
     python bench/bench_per_run.py [--baseline REV] [--repeat 3] [--long 10,100,1000]
-                                  [--out bench/bars/perf_per_run.md]
+
 
 1. ``kneecosim run CASE --native`` (fes_step's MPC case, and aan_assist's assist case, written
    as one-case scenarios): CPU time of the whole process (best of ``--repeat``), and the real-time
@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 from benchlib import ROOT, environments, header, kneecosim, measure
+from record import recorded
 
 DEFAULT_BASELINE = "011a0a5"  # main before the per-run and sweep work
 
@@ -120,7 +121,6 @@ def main() -> int:
     parser.add_argument("--baseline", default=DEFAULT_BASELINE)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--long", default="10,100,1000", help="simulated seconds, comma-separated")
-    parser.add_argument("--out", type=Path, default=ROOT / "bench" / "bars" / "perf_per_run.md")
     args = parser.parse_args()
     load0 = os.getloadavg()
     lines: list[str] = []
@@ -190,11 +190,10 @@ def main() -> int:
                 lines.append(f"| {seconds:g} s | {fmt} | {cells[0]} | {cells[1]} |")
     load1 = os.getloadavg()
     text = "\n".join(header("Per-run time and memory", args.baseline, load0, load1) + lines)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text + "\n", encoding="utf-8")
     print(text)
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    with recorded(__file__):
+        sys.exit(main())

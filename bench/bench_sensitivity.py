@@ -2,7 +2,7 @@
 same indices from an external ``dask scheduler`` with two ``dask worker`` processes.
 
     python bench/bench_sensitivity.py [--samples 1024] [--workers 2] [--no-external]
-                                      [--out bench/bars/scale_sensitivity.md]
+
 
 1. ``kneecosim sweep sweeps/fes_sensitivity.toml --samples N --workers 2`` in a new process:
    wall and CPU time (the workers' included), runs, and the indices (the 3 most influential
@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 from benchlib import ROOT, header, kneecosim, measure
+from record import recorded
 
 
 def run(samples: int, out: Path, env: dict, extra: list[str]) -> dict:
@@ -64,9 +65,6 @@ def main() -> int:
     parser.add_argument("--samples", type=int, default=1024)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--no-external", action="store_true")
-    parser.add_argument(
-        "--out", type=Path, default=ROOT / "bench" / "bars" / "scale_sensitivity.md"
-    )
     args = parser.parse_args()
     load0 = os.getloadavg()
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
@@ -122,11 +120,10 @@ def main() -> int:
         cells = [f"{p} {entry['ST'][p]:.3f} ± {entry['ST_conf'][p]:.3f}" for p in top]
         lines.append(f"| {name} | {' | '.join(cells)} |")
     text = "\n".join(lines) + "\n"
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text, encoding="utf-8")
     print(text)
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    with recorded(__file__):
+        sys.exit(main())

@@ -1,7 +1,7 @@
 """Start-up of the command line: CPU time of whole ``kneecosim`` processes, this tree against a
 baseline commit side by side in one sitting, and the ``python -X importtime`` table of each.
 
-    python bench/bench_startup.py [--baseline REV] [--repeat 7] [--out bench/bars/perf_startup.md]
+    python bench/bench_startup.py [--baseline REV] [--repeat 7]
 
 The baseline is the tree of ``REV`` (``git archive``), laid out as the wheel lays it out
 (``kneecosim.models`` = ``models/``, ...) in a temporary folder put first on ``PYTHONPATH``; this
@@ -15,7 +15,6 @@ whether pydantic, matplotlib and scipy were imported.
 from __future__ import annotations
 
 import argparse
-import datetime as dt
 import os
 import re
 import statistics
@@ -24,7 +23,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from benchlib import baseline_tree
+from benchlib import baseline_tree, header
+from record import recorded
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_BASELINE = "7a09e88"  # the last commit whose commands imported everything up front
@@ -81,19 +81,10 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--baseline", default=DEFAULT_BASELINE)
     parser.add_argument("--repeat", type=int, default=7)
-    parser.add_argument("--out", type=Path, default=ROOT / "bench" / "bars" / "perf_startup.md")
     args = parser.parse_args()
 
     from kneecosim.fmus.build import build_fmu
 
-    commit = subprocess.run(
-        ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True
-    ).stdout.strip()
-    dirty = subprocess.run(
-        ["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
-        capture_output=True,
-        text=True,
-    ).stdout.strip()
     load0 = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="kneecosim-startup-") as tmp:
         tmp = Path(tmp)
@@ -125,16 +116,8 @@ def main() -> int:
     def cell(values: list[float]) -> str:
         return f"{min(values):.3f} / {statistics.median(values):.3f}"
 
-    command = "python bench/bench_startup.py " + " ".join(sys.argv[1:])
-    lines = [
-        "# Start-up of the command line",
-        "",
-        f"Written by `{command.strip()}` on {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M} UTC, "
-        f"commit {commit}{' (with uncommitted changes)' if dirty else ''}, against the "
-        f"baseline {args.baseline}; {os.cpu_count()} cores, load average {load0[0]:.2f} at the "
-        f"start and {load1[0]:.2f} at the end (other processes share the machine: CPU time, "
-        "not wall time, is the figure).",
-        "",
+    lines = header("Start-up of the command line", args.baseline, load0, load1)
+    lines += [
         "CPU time (user + system) of the whole process, seconds, best / median of "
         f"{args.repeat}; `python -c pass`: {cell(floor)}. Target: <= 0.3 s for `--help`, "
         "`list` and `info`.",
@@ -161,11 +144,10 @@ def main() -> int:
 
         lines.append(f"| `{name}` | {shown(brows, bheavy)} | {shown(orows, oheavy)} |")
     text = "\n".join(lines) + "\n"
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text, encoding="utf-8")
     print(text)
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    with recorded(__file__):
+        sys.exit(main())

@@ -3,7 +3,7 @@ whole ``kneecosim sweep`` command measures it, the baseline's way (Python FMUs) 
 tree's ``--native`` (native twins, instances reused in each worker), side by side in one sitting.
 
     python bench/bench_sweep_native.py [--baseline REV] [--python-runs 40] [--native-runs 400]
-                                       [--workers 2] [--out bench/bars/scale_sweep.md]
+                                       [--workers 2]
 
 Each sweep is the shipped fes_patients design (B, K, J, tau_g around the healthy subject; the
 MPC and pole-placement cases) with ``samples`` = runs / 2, run by ``kneecosim sweep --workers
@@ -22,6 +22,7 @@ import tempfile
 from pathlib import Path
 
 from benchlib import ROOT, environments, header, kneecosim, measure
+from record import recorded
 
 DEFAULT_BASELINE = "011a0a5"  # main before the native sweeps and instance reuse
 
@@ -58,7 +59,6 @@ def main() -> int:
     parser.add_argument("--python-runs", type=int, default=40)
     parser.add_argument("--native-runs", type=int, default=400)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--out", type=Path, default=ROOT / "bench" / "bars" / "scale_sweep.md")
     args = parser.parse_args()
     load0 = os.getloadavg()
     rows = []
@@ -110,11 +110,10 @@ def main() -> int:
             f"{per_cpu:.0f} | {per_wall:.0f} |"
         )
     text = "\n".join(lines) + "\n"
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text, encoding="utf-8")
     print(text)
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    with recorded(__file__):
+        sys.exit(main())

@@ -4,7 +4,6 @@ load)."""
 
 from __future__ import annotations
 
-import datetime as dt
 import os
 import shutil
 import subprocess
@@ -78,22 +77,13 @@ def kneecosim(*words: str) -> list[str]:
 
 
 def header(title: str, baseline: str, load0: tuple[float, ...], load1: tuple[float, ...]) -> list:
-    commit = subprocess.run(
-        ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True
-    ).stdout.strip()
-    dirty = subprocess.run(
-        ["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
-        capture_output=True,
-        text=True,
-    ).stdout.strip()
-    command = " ".join(["python", *[Path(sys.argv[0]).relative_to(ROOT).as_posix()], *sys.argv[1:]])
+    """The first lines of a bench's table (bench/record.py heads the file with the date, the
+    commit, the command and the versions)."""
     return [
         f"# {title}",
         "",
-        f"Written by `{command}` on {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M} UTC, commit "
-        f"{commit}{' (with uncommitted changes)' if dirty else ''}, against the baseline "
-        f"{baseline}; {os.cpu_count()} cores, load average {load0[0]:.2f} at the start and "
-        f"{load1[0]:.2f} at the end (other processes share the machine: CPU time is the "
-        "figure; wall times are under that load).",
+        f"Baseline: {baseline}. Load average {load0[0]:.2f} at the start and {load1[0]:.2f} at "
+        "the end of the measurements (other processes share the machine: CPU time is the figure; "
+        "wall times are under that load).",
         "",
     ]

@@ -1,4 +1,4 @@
-"""The wheel a newcomer installs (issue 12 acceptance): ``pip install kneecosim-*.whl`` into a new
+"""The wheel a newcomer installs: ``pip install kneecosim-*.whl`` into a new
 venv, then from an empty folder ``kneecosim run fes_step``, ``kneecosim report``, ``kneecosim
 info KneeJoint`` and the Python API work, finding FMU sources and scenarios as package data.
 
@@ -15,6 +15,8 @@ import zipfile
 
 import pytest
 from wheel_install import build_wheel, clean_env, make_venv, run
+
+pytestmark = pytest.mark.slow  # every test shares the wheel build and venv install
 
 
 @pytest.fixture(scope="module")
