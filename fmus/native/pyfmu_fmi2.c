@@ -56,6 +56,29 @@ static int uri_to_path(const char *uri, char *out, size_t size) {
 #define CHECK(c)                                                                               \
     if ((c) == NULL) return fmi2Error
 
+/* The co-simulation state machine of FMI 2.0 (section 4.2.4): the states each call is allowed
+ * in. Instantiated = PF_INSTANTIATED, initializationMode, stepComplete = PF_STEPPING,
+ * terminated, and error (PF_FAILED, after a failed reset: only reset and free). */
+static const char *const STATE_NAMES[PF_N_STATES] = {
+    "Instantiated", "InitializationMode", "StepComplete", "Terminated", "Error"};
+#define MASK_ANY PF_ANY_STATE
+#define MASK_SETUP PF_INSTANTIATED
+#define MASK_ENTER_INIT PF_INSTANTIATED
+#define MASK_EXIT_INIT PF_INITIALIZATION
+#define MASK_TERMINATE PF_STEPPING
+#define MASK_GET (PF_INITIALIZATION | PF_STEPPING | PF_TERMINATED)
+#define MASK_SET (PF_INSTANTIATED | PF_INITIALIZATION | PF_STEPPING)
+#define MASK_STATE (PF_INSTANTIATED | PF_INITIALIZATION | PF_STEPPING | PF_TERMINATED)
+#define MASK_DO_STEP PF_STEPPING
+#define MASK_STATUS (PF_STEPPING | PF_TERMINATED)
+
+/* Check the instance and that `call` is allowed in its state (else Error, logged). */
+#define GUARD(c, mask, call)                                                                   \
+    do {                                                                                       \
+        if ((c) == NULL) return fmi2Error;                                                     \
+        if (!pf_allowed(INST, mask, call)) return fmi2Error;                                   \
+    } while (0)
+
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
@@ -67,6 +90,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
     if (c == NULL) return NULL;
     c->core.name = strdup(name ? name : "");
     c->core.log = fmi2_forward;
+    c->core.state_names = STATE_NAMES;
     c->core.logging_on = loggingOn;
     if (callbacks) c->callbacks = *callbacks;
     if (type != fmi2CoSimulation) {
@@ -94,113 +118,113 @@ void fmi2FreeInstance(fmi2Component c) {
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
                                const fmi2String categories[]) {
-    CHECK(c);
+    GUARD(c, MASK_ANY, "fmi2SetDebugLogging");
     pf_set_debug_logging(INST, on, n, categories);
     return fmi2OK;
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDefined, fmi2Real tol,
                                fmi2Real start, fmi2Boolean stopDefined, fmi2Real stop) {
-    CHECK(c);
+    GUARD(c, MASK_SETUP, "fmi2SetupExperiment");
     return (fmi2Status)pf_setup(INST, start, stopDefined ? stop : -1.0, tolDefined ? tol : -1.0);
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    CHECK(c);
+    GUARD(c, MASK_ENTER_INIT, "fmi2EnterInitializationMode");
     return (fmi2Status)pf_enter_init(INST);
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    CHECK(c);
+    GUARD(c, MASK_EXIT_INIT, "fmi2ExitInitializationMode");
     return (fmi2Status)pf_exit_init(INST);
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
-    CHECK(c);
+    GUARD(c, MASK_TERMINATE, "fmi2Terminate");
     return (fmi2Status)pf_terminate(INST);
 }
 
 fmi2Status fmi2Reset(fmi2Component c) {
-    CHECK(c);
+    GUARD(c, MASK_ANY, "fmi2Reset");
     return (fmi2Status)pf_reset(INST);
 }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
-    CHECK(c);
+    GUARD(c, MASK_GET, "fmi2GetReal");
     return (fmi2Status)pf_get_real(INST, vr, n, v);
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                        const fmi2Real v[]) {
-    CHECK(c);
+    GUARD(c, MASK_SET, "fmi2SetReal");
     return (fmi2Status)pf_set_real(INST, vr, n, v);
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                           fmi2Integer v[]) {
-    CHECK(c);
+    GUARD(c, MASK_GET, "fmi2GetInteger");
     return (fmi2Status)pf_get_int(INST, vr, n, (int32_t *)v);
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                           const fmi2Integer v[]) {
-    CHECK(c);
+    GUARD(c, MASK_SET, "fmi2SetInteger");
     return (fmi2Status)pf_set_int(INST, vr, n, (const int32_t *)v);
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                           fmi2Boolean v[]) {
-    CHECK(c);
+    GUARD(c, MASK_GET, "fmi2GetBoolean");
     return (fmi2Status)pf_get_bool(INST, vr, n, v);
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                           const fmi2Boolean v[]) {
-    CHECK(c);
+    GUARD(c, MASK_SET, "fmi2SetBoolean");
     return (fmi2Status)pf_set_bool(INST, vr, n, v);
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                          fmi2String v[]) {
-    CHECK(c);
+    GUARD(c, MASK_GET, "fmi2GetString");
     return (fmi2Status)pf_get_string(INST, vr, n, v);
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                          const fmi2String v[]) {
-    CHECK(c);
+    GUARD(c, MASK_SET, "fmi2SetString");
     return (fmi2Status)pf_set_string(INST, vr, n, v);
 }
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    CHECK(c);
+    GUARD(c, MASK_STATE, "fmi2GetFMUstate");
     return (fmi2Status)pf_get_state(INST, state);
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
-    CHECK(c);
+    GUARD(c, MASK_STATE, "fmi2SetFMUstate");
     return (fmi2Status)pf_set_state(INST, state);
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    CHECK(c);
+    GUARD(c, MASK_STATE, "fmi2FreeFMUstate");
     return (fmi2Status)pf_free_state(INST, state);
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
-    CHECK(c);
+    GUARD(c, MASK_STATE, "fmi2SerializedFMUstateSize");
     return (fmi2Status)pf_serialized_size(INST, state, size);
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[],
                                  size_t size) {
-    CHECK(c);
+    GUARD(c, MASK_STATE, "fmi2SerializeFMUstate");
     return (fmi2Status)pf_serialize(INST, state, bytes, size);
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size,
                                    fmi2FMUstate *state) {
-    CHECK(c);
+    GUARD(c, MASK_STATE, "fmi2DeSerializeFMUstate");
     return (fmi2Status)pf_deserialize(INST, bytes, size, state);
 }
 
@@ -232,7 +256,7 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
     (void)noSetPrior;
-    CHECK(c);
+    GUARD(c, MASK_DO_STEP, "fmi2DoStep");
     return (fmi2Status)pf_do_step(INST, t, h);
 }
 
@@ -244,8 +268,9 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
-    CHECK(c);
+    GUARD(c, MASK_STATUS, "fmi2GetRealStatus");
     if (s != fmi2LastSuccessfulTime) return unsupported(c, "fmi2GetRealStatus");
+    if (value == NULL) return fmi2Error;
     *value = INST->time;
     return fmi2OK;
 }
@@ -256,8 +281,9 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Int
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
-    CHECK(c);
+    GUARD(c, MASK_STATUS, "fmi2GetBooleanStatus");
     if (s != fmi2Terminated) return unsupported(c, "fmi2GetBooleanStatus");
+    if (value == NULL) return fmi2Error;
     *value = fmi2False; /* a refused step is an error, never a silent termination */
     return fmi2OK;
 }

@@ -24,8 +24,27 @@ static void fmi3_forward(pf_instance *inst, int status, const char *category, co
 }
 
 #define INST ((pf_instance *)c)
-#define CHECK(c)                                                                               \
-    if ((c) == NULL) return fmi3Error
+
+/* The co-simulation state machine of FMI 3.0 (section 4.2) without event mode: the states each
+ * call is allowed in. Error is PF_FAILED (after a failed reset: only reset and free). Getting
+ * values is allowed in Instantiated too (the start values), as FMI 3.0.1 allows. */
+static const char *const STATE_NAMES[PF_N_STATES] = {
+    "Instantiated", "InitializationMode", "StepMode", "Terminated", "Error"};
+#define MASK_ANY PF_ANY_STATE
+#define MASK_ENTER_INIT PF_INSTANTIATED
+#define MASK_EXIT_INIT PF_INITIALIZATION
+#define MASK_TERMINATE PF_STEPPING
+#define MASK_GET (PF_INSTANTIATED | PF_INITIALIZATION | PF_STEPPING | PF_TERMINATED)
+#define MASK_SET (PF_INSTANTIATED | PF_INITIALIZATION | PF_STEPPING)
+#define MASK_STATE (PF_INSTANTIATED | PF_INITIALIZATION | PF_STEPPING | PF_TERMINATED)
+#define MASK_DO_STEP PF_STEPPING
+
+/* Check the instance and that `call` is allowed in its state (else Error, logged). */
+#define GUARD(c, mask, call)                                                                   \
+    do {                                                                                       \
+        if ((c) == NULL) return fmi3Error;                                                     \
+        if (!pf_allowed(INST, mask, call)) return fmi3Error;                                   \
+    } while (0)
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
@@ -41,6 +60,7 @@ fmi3Instance fmi3InstantiateCoSimulation(
     if (c == NULL) return NULL;
     c->core.name = strdup(name ? name : "");
     c->core.log = fmi3_forward;
+    c->core.state_names = STATE_NAMES;
     c->core.logging_on = loggingOn;
     c->logger = logMessage;
     c->env = env;
@@ -93,7 +113,7 @@ void fmi3FreeInstance(fmi3Instance c) {
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean on, size_t n,
                                const fmi3String categories[]) {
-    CHECK(c);
+    GUARD(c, MASK_ANY, "fmi3SetDebugLogging");
     pf_set_debug_logging(INST, on, n, categories);
     return fmi3OK;
 }
@@ -102,56 +122,58 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean tolDefined, f
                                        fmi3Float64 start, fmi3Boolean stopDefined,
                                        fmi3Float64 stop) {
     int status;
-    CHECK(c);
+    GUARD(c, MASK_ENTER_INIT, "fmi3EnterInitializationMode");
     status = pf_setup(INST, start, stopDefined ? stop : -1.0, tolDefined ? tol : -1.0);
     if (status >= PF_ERROR) return (fmi3Status)status;
     return (fmi3Status)pf_enter_init(INST);
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
-    CHECK(c);
+    GUARD(c, MASK_EXIT_INIT, "fmi3ExitInitializationMode");
     return (fmi3Status)pf_exit_init(INST);
 }
 
+/* Step Mode is entered from Event Mode only, which this FMU never enters (eventModeUsed is
+ * refused at instantiation): the call is never allowed. */
 fmi3Status fmi3EnterStepMode(fmi3Instance c) {
-    CHECK(c);
+    GUARD(c, 0, "fmi3EnterStepMode (Event Mode is never used)");
     return fmi3OK;
 }
 
 fmi3Status fmi3Terminate(fmi3Instance c) {
-    CHECK(c);
+    GUARD(c, MASK_TERMINATE, "fmi3Terminate");
     return (fmi3Status)pf_terminate(INST);
 }
 
 fmi3Status fmi3Reset(fmi3Instance c) {
-    CHECK(c);
+    GUARD(c, MASK_ANY, "fmi3Reset");
     return (fmi3Status)pf_reset(INST);
 }
 
 fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t n,
                           fmi3Float64 v[], size_t nValues) {
-    CHECK(c);
+    GUARD(c, MASK_GET, "fmi3GetFloat64");
     (void)nValues;
     return (fmi3Status)pf_get_real(INST, vr, n, v);
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t n,
                           const fmi3Float64 v[], size_t nValues) {
-    CHECK(c);
+    GUARD(c, MASK_SET, "fmi3SetFloat64");
     (void)nValues;
     return (fmi3Status)pf_set_real(INST, vr, n, v);
 }
 
 fmi3Status fmi3GetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3Int32 v[],
                         size_t nValues) {
-    CHECK(c);
+    GUARD(c, MASK_GET, "fmi3GetInt32");
     (void)nValues;
     return (fmi3Status)pf_get_int(INST, vr, n, v);
 }
 
 fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t n,
                         const fmi3Int32 v[], size_t nValues) {
-    CHECK(c);
+    GUARD(c, MASK_SET, "fmi3SetInt32");
     (void)nValues;
     return (fmi3Status)pf_set_int(INST, vr, n, v);
 }
@@ -160,7 +182,7 @@ fmi3Status fmi3GetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t 
                           fmi3Boolean v[], size_t nValues) {
     int *tmp;
     int status;
-    CHECK(c);
+    GUARD(c, MASK_GET, "fmi3GetBoolean");
     (void)nValues;
     tmp = calloc(n + 1, sizeof(int));
     if (tmp == NULL) return fmi3Error;
@@ -174,7 +196,7 @@ fmi3Status fmi3SetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t 
                           const fmi3Boolean v[], size_t nValues) {
     int *tmp;
     int status;
-    CHECK(c);
+    GUARD(c, MASK_SET, "fmi3SetBoolean");
     (void)nValues;
     tmp = calloc(n + 1, sizeof(int));
     if (tmp == NULL) return fmi3Error;
@@ -186,47 +208,47 @@ fmi3Status fmi3SetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t 
 
 fmi3Status fmi3GetString(fmi3Instance c, const fmi3ValueReference vr[], size_t n,
                          fmi3String v[], size_t nValues) {
-    CHECK(c);
+    GUARD(c, MASK_GET, "fmi3GetString");
     (void)nValues;
     return (fmi3Status)pf_get_string(INST, vr, n, v);
 }
 
 fmi3Status fmi3SetString(fmi3Instance c, const fmi3ValueReference vr[], size_t n,
                          const fmi3String v[], size_t nValues) {
-    CHECK(c);
+    GUARD(c, MASK_SET, "fmi3SetString");
     (void)nValues;
     return (fmi3Status)pf_set_string(INST, vr, n, v);
 }
 
 fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *state) {
-    CHECK(c);
+    GUARD(c, MASK_STATE, "fmi3GetFMUState");
     return (fmi3Status)pf_get_state(INST, state);
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState state) {
-    CHECK(c);
+    GUARD(c, MASK_STATE, "fmi3SetFMUState");
     return (fmi3Status)pf_set_state(INST, state);
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *state) {
-    CHECK(c);
+    GUARD(c, MASK_STATE, "fmi3FreeFMUState");
     return (fmi3Status)pf_free_state(INST, state);
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState state, size_t *size) {
-    CHECK(c);
+    GUARD(c, MASK_STATE, "fmi3SerializedFMUStateSize");
     return (fmi3Status)pf_serialized_size(INST, state, size);
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState state, fmi3Byte bytes[],
                                  size_t size) {
-    CHECK(c);
+    GUARD(c, MASK_STATE, "fmi3SerializeFMUState");
     return (fmi3Status)pf_serialize(INST, state, (char *)bytes, size);
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte bytes[], size_t size,
                                    fmi3FMUState *state) {
-    CHECK(c);
+    GUARD(c, MASK_STATE, "fmi3DeserializeFMUState");
     return (fmi3Status)pf_deserialize(INST, (const char *)bytes, size, state);
 }
 
@@ -235,7 +257,7 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean 
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
     int status;
     (void)noSetPrior;
-    CHECK(c);
+    GUARD(c, MASK_DO_STEP, "fmi3DoStep");
     status = pf_do_step(INST, t, h);
     if (eventHandlingNeeded) *eventHandlingNeeded = false;
     if (terminateSimulation) *terminateSimulation = false;

@@ -15,7 +15,8 @@
  * Each hook may twin_raise() (twin_pymath.h): the entry point then behaves as BlockAdapter does
  * when a Python hook raises: it logs "<instance>: <call> failed: <Type>: <message>" with status
  * Error, returns an error status, and every later doStep refuses with the first cause.
- * FMU state: one flat copy of State (variables, time, mode, Internal); serialised as its bytes.
+ * FMU state: one flat copy of State (variables, time, Internal); serialised as its bytes. The
+ * FMI state (Instance.fsm) is not part of it: restoring a state never changes the mode.
  *
  * The version header defines TWIN_CALLBACKS (the host's logger fields of Instance) before
  * including this file, and twin_emit() (one message to the host's logger) after it. Statuses
@@ -29,12 +30,23 @@
 #define STATE_MAGIC 0x4b435457u /* "KCTW" */
 
 enum twin_status { TWIN_OK = 0, TWIN_WARNING = 1, TWIN_DISCARD = 2, TWIN_ERROR = 3 };
-enum twin_mode { INSTANTIATED, INITIALIZATION, STEPPING, TERMINATED };
+
+/* The FMI state machine, one bit per state (FMI 3.0's Step Mode is FMI 2.0's stepComplete).
+ * Every entry point names the states it is allowed in (a mask, as the Modelica Reference FMUs
+ * do); twin_allowed refuses a call in another state with Error and one logged line naming the
+ * call and the state. The version header names the states (TWIN_STATE_NAMES). */
+enum twin_state {
+    INSTANTIATED = 1 << 0,
+    INITIALIZATION = 1 << 1,
+    STEPPING = 1 << 2,
+    TERMINATED = 1 << 3,
+    N_TWIN_STATES = 4
+};
+#define MASK_ANY (INSTANTIATED | INITIALIZATION | STEPPING | TERMINATED)
 
 /* Everything a rollback restores. */
 typedef struct {
     unsigned magic;
-    int mode;
     int initialized; /* block_setup has run (BlockAdapter._initialized) */
     double time;     /* last successful communication point */
     double start_time;
@@ -49,6 +61,7 @@ typedef struct {
     char *name;
     TWIN_CALLBACKS
     int logging;
+    int fsm; /* INSTANTIATED ... (one bit); not part of the FMU state */
     char fault[1280]; /* the first failure (BlockAdapter._fault); "" if none */
     void *resources;  /* BLOCK_RESOURCES: the block's own memory, not part of the FMU state */
 } Instance;
@@ -112,7 +125,6 @@ static void log_msg(Instance *c, int status, const char *category, const char *f
 static void reset_state(State *s) {
     memset(s, 0, sizeof *s);
     s->magic = STATE_MAGIC;
-    s->mode = INSTANTIATED;
     memcpy(s->r, START_R, sizeof START_R);
     memcpy(s->iv, START_I, sizeof START_I);
 #if N_STRINGS > 0
@@ -131,7 +143,27 @@ static Instance *twin_new(const char *name) {
     }
     strcpy(c->name, name);
     reset_state(&c->s);
+    c->fsm = INSTANTIATED;
     return c;
+}
+
+static const char *const STATE_NAMES[N_TWIN_STATES] = TWIN_STATE_NAMES;
+
+/* 1 if `call` is allowed in the instance's state (mask of states); else 0, logged. */
+static int twin_allowed(Instance *c, int mask, const char *call) {
+    char allowed[256] = "";
+    const char *now = "?";
+    size_t k = 0;
+    if (c->fsm & mask) return 1;
+    for (int i = 0; i < N_TWIN_STATES; i++) {
+        if (c->fsm == 1 << i) now = STATE_NAMES[i];
+        if (mask & (1 << i))
+            k += snprintf(allowed + k, k < sizeof allowed ? sizeof allowed - k : 0, "%s%s",
+                          k ? ", " : "", STATE_NAMES[i]);
+    }
+    log_msg(c, TWIN_ERROR, "logStatusError", "%s: %s is not allowed in state %s (only in %s)",
+            c->name, call, now, mask ? allowed : "no state of this FMU");
+    return 0;
 }
 
 static void twin_free(Instance *c) {
@@ -152,7 +184,7 @@ static int twin_check_token(Instance *c, const char *what, const char *token) {
 }
 
 static int twin_exit_initialization(Instance *c) {
-    c->s.mode = STEPPING;
+    c->fsm = STEPPING;
     TWIN_TRY(c, "exitInitializationMode", block_setup(c));
     c->s.initialized = 1;
     TWIN_TRY(c, "exitInitializationMode", block_initial_outputs(c));
@@ -161,6 +193,7 @@ static int twin_exit_initialization(Instance *c) {
 
 static void twin_reset(Instance *c) {
     reset_state(&c->s);
+    c->fsm = INSTANTIATED;
     c->fault[0] = '\0';
     free_resources(c);
 }
@@ -177,14 +210,14 @@ static int check_vr(Instance *c, const char *call, unsigned vr, const char *want
 
 static int check_settable(Instance *c, const char *call, unsigned vr) {
     if (CAUSALITY[vr] == 'o') {
-        log_msg(c, TWIN_ERROR, "logStatusError", "%s: %s: value reference %u is an output",
-                c->name, call, vr);
+        log_msg(c, TWIN_ERROR, "logStatusError",
+                "%s: %s: value reference %u is an output; not set", c->name, call, vr);
         return 0;
     }
-    if (VARIABILITY[vr] == 'f' && c->s.mode >= STEPPING) {
+    if (VARIABILITY[vr] == 'f' && (c->fsm & (STEPPING | TERMINATED))) {
         log_msg(c, TWIN_ERROR, "logStatusError",
-                "%s: %s: fixed parameter %u cannot change after initialization", c->name, call,
-                vr);
+                "%s: %s: value reference %u is a fixed parameter: it cannot change after "
+                "initialization; not set", c->name, call, vr);
         return 0;
     }
     return 1;
@@ -224,38 +257,86 @@ static const char *twin_get_string(Instance *c, unsigned vr) {
 }
 
 /* ---- FMU state: a copy of State; serialised as its raw bytes (same binary only) ----------- */
-static int twin_get_state(Instance *c, void **slot) {
+/* A state given by the host, or NULL (logged) when it is NULL or not one of this twin's. */
+static const State *twin_state_of(Instance *c, const char *call, const void *state) {
+    const State *s = (const State *)state;
+    if (s == NULL || s->magic != STATE_MAGIC) {
+        log_msg(c, TWIN_ERROR, "logStatusError", "%s: %s: %s", c->name, call,
+                s == NULL ? "the state is NULL" : "not a state of this FMU (freed already?)");
+        return NULL;
+    }
+    return s;
+}
+
+/* Into the host's slot: a new copy, or the slot's own state overwritten (FMI allows both). */
+static int twin_get_state(Instance *c, const char *call, void **slot) {
     State *s;
-    if (c == NULL || slot == NULL) return TWIN_ERROR;
+    if (slot == NULL) {
+        log_msg(c, TWIN_ERROR, "logStatusError", "%s: %s: no slot given", c->name, call);
+        return TWIN_ERROR;
+    }
+    if (*slot != NULL && twin_state_of(c, call, *slot) == NULL) return TWIN_ERROR;
     s = (State *)(*slot ? *slot : malloc(sizeof(State)));
-    if (s == NULL) return TWIN_ERROR;
+    if (s == NULL) {
+        log_msg(c, TWIN_ERROR, "logStatusError", "%s: %s: out of memory", c->name, call);
+        return TWIN_ERROR;
+    }
     *s = c->s;
     *slot = s;
     return TWIN_OK;
 }
 
-static int twin_set_state(Instance *c, const void *state) {
-    const State *s = (const State *)state;
-    if (c == NULL || s == NULL || s->magic != STATE_MAGIC) return TWIN_ERROR;
+static int twin_set_state(Instance *c, const char *call, const void *state) {
+    const State *s = twin_state_of(c, call, state);
+    if (s == NULL) return TWIN_ERROR;
     c->s = *s;
+    return TWIN_OK;
+}
+
+/* FMI 2.0 section 2.1.8 / FMI 3.0: freeing a NULL state (or a NULL slot) is ignored. */
+static int twin_free_state(Instance *c, const char *call, void **slot) {
+    State *s;
+    if (slot == NULL || *slot == NULL) return TWIN_OK;
+    if (twin_state_of(c, call, *slot) == NULL) return TWIN_ERROR;
+    s = (State *)*slot;
+    s->magic = 0;
+    free(s);
+    *slot = NULL;
+    return TWIN_OK;
+}
+
+static int twin_serialize(Instance *c, const char *call, const void *state, void *bytes,
+                          size_t size) {
+    if (twin_state_of(c, call, state) == NULL) return TWIN_ERROR;
+    if (bytes == NULL || size < sizeof(State)) {
+        log_msg(c, TWIN_ERROR, "logStatusError", "%s: %s: buffer of %zu bytes, the state needs "
+                "%zu", c->name, call, size, sizeof(State));
+        return TWIN_ERROR;
+    }
+    memcpy(bytes, state, sizeof(State));
     return TWIN_OK;
 }
 
 static int twin_deserialize(Instance *c, const void *bytes, size_t size, void **slot) {
     State *s;
-    if (size != sizeof(State)) {
+    unsigned magic;
+    if (slot == NULL || bytes == NULL || size != sizeof(State)) {
         log_msg(c, TWIN_ERROR, "logStatusError", "serialized state has %zu bytes, expected %zu",
                 size, sizeof(State));
         return TWIN_ERROR;
     }
-    s = (State *)malloc(sizeof(State));
-    if (s == NULL) return TWIN_ERROR;
-    memcpy(s, bytes, sizeof(State));
-    if (s->magic != STATE_MAGIC) {
-        free(s);
+    memcpy(&magic, bytes, sizeof magic); /* the host's buffer may be unaligned */
+    if (magic != STATE_MAGIC) {
         log_msg(c, TWIN_ERROR, "logStatusError", "not a %s state", MODEL_IDENTIFIER_STRING);
         return TWIN_ERROR;
     }
+    if (*slot != NULL && twin_state_of(c, "deserialize", *slot) == NULL) return TWIN_ERROR;
+    s = (State *)(*slot ? *slot : malloc(sizeof(State)));
+    if (s == NULL) {
+        log_msg(c, TWIN_ERROR, "logStatusError", "%s: out of memory", c->name);
+        return TWIN_ERROR;
+    }
+    memcpy(s, bytes, sizeof(State));
     *slot = s;
     return TWIN_OK;
 }
@@ -263,11 +344,7 @@ static int twin_deserialize(Instance *c, const void *bytes, size_t size, void **
 /* One communication step (`call`: the FMI function's name, for the messages). */
 static int twin_do_step(Instance *c, const char *call, double t, double h) {
     char where[64], t_text[32];
-    if (c->s.mode != STEPPING) {
-        log_msg(c, TWIN_ERROR, "logStatusError", "%s: %s called before initialization", c->name,
-                call);
-        return TWIN_ERROR;
-    }
+    if (!twin_allowed(c, STEPPING, call)) return TWIN_ERROR;
     if (c->fault[0] != '\0') {
         snprintf(t_text, sizeof t_text, "%.6g", t);
         log_msg(c, TWIN_ERROR, "logStatusError",

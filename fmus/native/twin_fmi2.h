@@ -9,7 +9,25 @@
 #include "fmi2Functions.h"
 
 #define TWIN_CALLBACKS fmi2CallbackFunctions cb;
+#define TWIN_STATE_NAMES {"Instantiated", "InitializationMode", "StepComplete", "Terminated"}
 #include "twin_core.h"
+
+/* The co-simulation state machine of FMI 2.0 (section 4.2.4): the states each call is allowed
+ * in (a twin never fails a reset, so it has no error state of its own). */
+#define MASK_SETUP INSTANTIATED
+#define MASK_ENTER_INIT INSTANTIATED
+#define MASK_EXIT_INIT INITIALIZATION
+#define MASK_TERMINATE STEPPING
+#define MASK_GET (INITIALIZATION | STEPPING | TERMINATED)
+#define MASK_SET (INSTANTIATED | INITIALIZATION | STEPPING)
+#define MASK_STATUS (STEPPING | TERMINATED)
+
+/* Check the instance and that `call` is allowed in its state (else Error, logged). */
+#define GUARD(c, mask, call)                                                                    \
+    do {                                                                                        \
+        if ((c) == NULL) return fmi2Error;                                                      \
+        if (!twin_allowed((Instance *)(c), mask, call)) return fmi2Error;                       \
+    } while (0)
 
 static void twin_emit(Instance *c, int status, const char *category, const char *message) {
     if (c->cb.logger == NULL) return;
@@ -25,7 +43,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n,
                                const fmi2String categories[]) {
     (void)n;
     (void)categories;
-    if (c == NULL) return fmi2Error;
+    GUARD(c, MASK_ANY, "fmi2SetDebugLogging");
     ((Instance *)c)->logging = loggingOn;
     return fmi2OK;
 }
@@ -64,31 +82,31 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     (void)tolerance;
     (void)stopTimeDefined;
     (void)stopTime;
-    if (c == NULL) return fmi2Error;
+    GUARD(c, MASK_SETUP, "fmi2SetupExperiment");
     ((Instance *)c)->s.time = startTime;
     ((Instance *)c)->s.start_time = startTime;
     return fmi2OK;
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    if (c == NULL) return fmi2Error;
-    ((Instance *)c)->s.mode = INITIALIZATION;
+    GUARD(c, MASK_ENTER_INIT, "fmi2EnterInitializationMode");
+    ((Instance *)c)->fsm = INITIALIZATION;
     return fmi2OK;
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    if (c == NULL) return fmi2Error;
+    GUARD(c, MASK_EXIT_INIT, "fmi2ExitInitializationMode");
     return (fmi2Status)twin_exit_initialization((Instance *)c);
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
-    if (c == NULL) return fmi2Error;
-    ((Instance *)c)->s.mode = TERMINATED;
+    GUARD(c, MASK_TERMINATE, "fmi2Terminate");
+    ((Instance *)c)->fsm = TERMINATED;
     return fmi2OK;
 }
 
 fmi2Status fmi2Reset(fmi2Component c) {
-    if (c == NULL) return fmi2Error;
+    GUARD(c, MASK_ANY, "fmi2Reset");
     twin_reset((Instance *)c);
     return fmi2OK;
 }
@@ -96,7 +114,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
     Instance *inst = (Instance *)c;
-    if (inst == NULL) return fmi2Error;
+    GUARD(c, MASK_GET, "fmi2GetReal");
     for (size_t i = 0; i < nvr; i++) {
         if (!check_vr(inst, "fmi2GetReal", vr[i], "R")) return fmi2Error;
         value[i] = inst->s.r[vr[i]];
@@ -107,7 +125,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[]) {
     Instance *inst = (Instance *)c;
-    if (inst == NULL) return fmi2Error;
+    GUARD(c, MASK_SET, "fmi2SetReal");
     for (size_t i = 0; i < nvr; i++) {
         if (!check_vr(inst, "fmi2SetReal", vr[i], "R")) return fmi2Error;
         if (!check_settable(inst, "fmi2SetReal", vr[i])) return fmi2Error;
@@ -119,7 +137,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Integer value[]) {
     Instance *inst = (Instance *)c;
-    if (inst == NULL) return fmi2Error;
+    GUARD(c, MASK_GET, "fmi2GetInteger");
     for (size_t i = 0; i < nvr; i++) {
         if (!check_vr(inst, "fmi2GetInteger", vr[i], "I")) return fmi2Error;
         value[i] = inst->s.iv[vr[i]];
@@ -130,7 +148,7 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Integer value[]) {
     Instance *inst = (Instance *)c;
-    if (inst == NULL) return fmi2Error;
+    GUARD(c, MASK_SET, "fmi2SetInteger");
     for (size_t i = 0; i < nvr; i++) {
         if (!check_vr(inst, "fmi2SetInteger", vr[i], "I")) return fmi2Error;
         if (!check_settable(inst, "fmi2SetInteger", vr[i])) return fmi2Error;
@@ -142,7 +160,7 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Boolean value[]) {
     Instance *inst = (Instance *)c;
-    if (inst == NULL) return fmi2Error;
+    GUARD(c, MASK_GET, "fmi2GetBoolean");
     for (size_t i = 0; i < nvr; i++) {
         if (!check_vr(inst, "fmi2GetBoolean", vr[i], "B")) return fmi2Error;
         value[i] = inst->s.iv[vr[i]] ? fmi2True : fmi2False;
@@ -153,7 +171,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Boolean value[]) {
     Instance *inst = (Instance *)c;
-    if (inst == NULL) return fmi2Error;
+    GUARD(c, MASK_SET, "fmi2SetBoolean");
     for (size_t i = 0; i < nvr; i++) {
         if (!check_vr(inst, "fmi2SetBoolean", vr[i], "B")) return fmi2Error;
         if (!check_settable(inst, "fmi2SetBoolean", vr[i])) return fmi2Error;
@@ -165,7 +183,7 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          fmi2String value[]) {
     Instance *inst = (Instance *)c;
-    if (inst == NULL) return fmi2Error;
+    GUARD(c, MASK_GET, "fmi2GetString");
     for (size_t i = 0; i < nvr; i++) {
         if (!check_vr(inst, "fmi2GetString", vr[i], "S")) return fmi2Error;
         value[i] = twin_get_string(inst, vr[i]);
@@ -176,7 +194,7 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          const fmi2String value[]) {
     Instance *inst = (Instance *)c;
-    if (inst == NULL) return fmi2Error;
+    GUARD(c, MASK_SET, "fmi2SetString");
     for (size_t i = 0; i < nvr; i++) {
         if (!check_vr(inst, "fmi2SetString", vr[i], "S")) return fmi2Error;
         if (!check_settable(inst, "fmi2SetString", vr[i])) return fmi2Error;
@@ -187,38 +205,39 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 /* ---- FMU state (twin_core.h) --------------------------------------------------------------- */
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    return (fmi2Status)twin_get_state((Instance *)c, FMUstate);
+    GUARD(c, MASK_ANY, "fmi2GetFMUstate");
+    return (fmi2Status)twin_get_state((Instance *)c, "fmi2GetFMUstate", FMUstate);
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
-    return (fmi2Status)twin_set_state((Instance *)c, FMUstate);
+    GUARD(c, MASK_ANY, "fmi2SetFMUstate");
+    return (fmi2Status)twin_set_state((Instance *)c, "fmi2SetFMUstate", FMUstate);
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    (void)c;
-    if (FMUstate == NULL) return fmi2Error;
-    free(*FMUstate);
-    *FMUstate = NULL;
-    return fmi2OK;
+    GUARD(c, MASK_ANY, "fmi2FreeFMUstate");
+    return (fmi2Status)twin_free_state((Instance *)c, "fmi2FreeFMUstate", FMUstate);
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
-    (void)c;
-    (void)FMUstate;
+    GUARD(c, MASK_ANY, "fmi2SerializedFMUstateSize");
+    if (twin_state_of((Instance *)c, "fmi2SerializedFMUstateSize", FMUstate) == NULL ||
+        size == NULL)
+        return fmi2Error;
     *size = sizeof(State);
     return fmi2OK;
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte bytes[],
                                  size_t size) {
-    (void)c;
-    if (FMUstate == NULL || size < sizeof(State)) return fmi2Error;
-    memcpy(bytes, FMUstate, sizeof(State));
-    return fmi2OK;
+    GUARD(c, MASK_ANY, "fmi2SerializeFMUstate");
+    return (fmi2Status)twin_serialize((Instance *)c, "fmi2SerializeFMUstate", FMUstate, bytes,
+                                      size);
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size,
                                    fmi2FMUstate *FMUstate) {
+    GUARD(c, MASK_ANY, "fmi2DeSerializeFMUstate");
     return (fmi2Status)twin_deserialize((Instance *)c, bytes, size, FMUstate);
 }
 
@@ -262,7 +281,7 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (c == NULL) return fmi2Error;
+    if (c == NULL) return fmi2Error; /* the state is checked by twin_do_step */
     return (fmi2Status)twin_do_step((Instance *)c, "fmi2DoStep", currentCommunicationPoint,
                                     communicationStepSize);
 }
@@ -280,7 +299,8 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
 }
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
     Instance *inst = (Instance *)c;
-    if (inst == NULL || s != fmi2LastSuccessfulTime) return fmi2Discard;
+    GUARD(c, MASK_STATUS, "fmi2GetRealStatus");
+    if (s != fmi2LastSuccessfulTime || value == NULL) return fmi2Discard;
     *value = inst->s.time;
     return fmi2OK;
 }
@@ -292,8 +312,9 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Int
 }
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
     Instance *inst = (Instance *)c;
-    if (inst == NULL || s != fmi2Terminated) return fmi2Discard;
-    *value = inst->s.mode == TERMINATED ? fmi2True : fmi2False;
+    GUARD(c, MASK_STATUS, "fmi2GetBooleanStatus");
+    if (s != fmi2Terminated || value == NULL) return fmi2Discard;
+    *value = inst->fsm == TERMINATED ? fmi2True : fmi2False;
     return fmi2OK;
 }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {

@@ -17,7 +17,24 @@
 #define TWIN_CALLBACKS                                                                          \
     fmi3LogMessageCallback logger;                                                             \
     fmi3InstanceEnvironment env;
+#define TWIN_STATE_NAMES {"Instantiated", "InitializationMode", "StepMode", "Terminated"}
 #include "twin_core.h"
+
+/* The co-simulation state machine of FMI 3.0 (section 4.2) without event mode: the states each
+ * call is allowed in. Getting values is allowed in Instantiated too (the start values), as
+ * FMI 3.0.1 allows. */
+#define MASK_ENTER_INIT INSTANTIATED
+#define MASK_EXIT_INIT INITIALIZATION
+#define MASK_TERMINATE STEPPING
+#define MASK_GET (INSTANTIATED | INITIALIZATION | STEPPING | TERMINATED)
+#define MASK_SET (INSTANTIATED | INITIALIZATION | STEPPING)
+
+/* Check the instance and that `call` is allowed in its state (else Error, logged). */
+#define GUARD(c, mask, call)                                                                    \
+    do {                                                                                        \
+        if ((c) == NULL) return fmi3Error;                                                      \
+        if (!twin_allowed((Instance *)(c), mask, call)) return fmi3Error;                       \
+    } while (0)
 
 static void twin_emit(Instance *c, int status, const char *category, const char *message) {
     if (c->logger == NULL) return;
@@ -32,7 +49,7 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean loggingOn, size_t n,
                                const fmi3String categories[]) {
     (void)n;
     (void)categories;
-    if (c == NULL) return fmi3Error;
+    GUARD(c, MASK_ANY, "fmi3SetDebugLogging");
     INST(c)->logging = loggingOn;
     return fmi3OK;
 }
@@ -97,28 +114,33 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean toleranceDefi
                                        fmi3Float64 tolerance, fmi3Float64 startTime,
                                        fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
     (void)toleranceDefined, (void)tolerance, (void)stopTimeDefined, (void)stopTime;
-    if (c == NULL) return fmi3Error;
+    GUARD(c, MASK_ENTER_INIT, "fmi3EnterInitializationMode");
     INST(c)->s.time = startTime;
     INST(c)->s.start_time = startTime;
-    INST(c)->s.mode = INITIALIZATION;
+    INST(c)->fsm = INITIALIZATION;
     return fmi3OK;
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
-    if (c == NULL) return fmi3Error;
+    GUARD(c, MASK_EXIT_INIT, "fmi3ExitInitializationMode");
     return (fmi3Status)twin_exit_initialization(INST(c));
 }
 
-fmi3Status fmi3EnterStepMode(fmi3Instance c) { return c == NULL ? fmi3Error : fmi3OK; }
+/* Step Mode is entered from Event Mode only, which a twin never enters (eventModeUsed is
+ * refused at instantiation): the call is never allowed. */
+fmi3Status fmi3EnterStepMode(fmi3Instance c) {
+    GUARD(c, 0, "fmi3EnterStepMode (Event Mode is never used)");
+    return fmi3OK;
+}
 
 fmi3Status fmi3Terminate(fmi3Instance c) {
-    if (c == NULL) return fmi3Error;
-    INST(c)->s.mode = TERMINATED;
+    GUARD(c, MASK_TERMINATE, "fmi3Terminate");
+    INST(c)->fsm = TERMINATED;
     return fmi3OK;
 }
 
 fmi3Status fmi3Reset(fmi3Instance c) {
-    if (c == NULL) return fmi3Error;
+    GUARD(c, MASK_ANY, "fmi3Reset");
     twin_reset(INST(c));
     return fmi3OK;
 }
@@ -127,7 +149,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t 
                           fmi3Float64 values[], size_t nValues) {
     Instance *inst = INST(c);
     (void)nValues;
-    if (inst == NULL) return fmi3Error;
+    GUARD(c, MASK_GET, "fmi3GetFloat64");
     for (size_t i = 0; i < nvr; i++) {
         if (vr[i] == N_VARS) { /* the independent variable */
             values[i] = inst->s.time;
@@ -143,7 +165,7 @@ fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t 
                           const fmi3Float64 values[], size_t nValues) {
     Instance *inst = INST(c);
     (void)nValues;
-    if (inst == NULL) return fmi3Error;
+    GUARD(c, MASK_SET, "fmi3SetFloat64");
     for (size_t i = 0; i < nvr; i++) {
         if (!check_vr(inst, "fmi3SetFloat64", vr[i], "R")) return fmi3Error;
         if (!check_settable(inst, "fmi3SetFloat64", vr[i])) return fmi3Error;
@@ -156,7 +178,7 @@ fmi3Status fmi3GetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nv
                         fmi3Int32 values[], size_t nValues) {
     Instance *inst = INST(c);
     (void)nValues;
-    if (inst == NULL) return fmi3Error;
+    GUARD(c, MASK_GET, "fmi3GetInt32");
     for (size_t i = 0; i < nvr; i++) {
         if (!check_vr(inst, "fmi3GetInt32", vr[i], "I")) return fmi3Error;
         values[i] = inst->s.iv[vr[i]];
@@ -168,7 +190,7 @@ fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nv
                         const fmi3Int32 values[], size_t nValues) {
     Instance *inst = INST(c);
     (void)nValues;
-    if (inst == NULL) return fmi3Error;
+    GUARD(c, MASK_SET, "fmi3SetInt32");
     for (size_t i = 0; i < nvr; i++) {
         if (!check_vr(inst, "fmi3SetInt32", vr[i], "I")) return fmi3Error;
         if (!check_settable(inst, "fmi3SetInt32", vr[i])) return fmi3Error;
@@ -181,7 +203,7 @@ fmi3Status fmi3GetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t 
                           fmi3Boolean values[], size_t nValues) {
     Instance *inst = INST(c);
     (void)nValues;
-    if (inst == NULL) return fmi3Error;
+    GUARD(c, MASK_GET, "fmi3GetBoolean");
     for (size_t i = 0; i < nvr; i++) {
         if (!check_vr(inst, "fmi3GetBoolean", vr[i], "B")) return fmi3Error;
         values[i] = inst->s.iv[vr[i]] ? fmi3True : fmi3False;
@@ -193,7 +215,7 @@ fmi3Status fmi3SetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t 
                           const fmi3Boolean values[], size_t nValues) {
     Instance *inst = INST(c);
     (void)nValues;
-    if (inst == NULL) return fmi3Error;
+    GUARD(c, MASK_SET, "fmi3SetBoolean");
     for (size_t i = 0; i < nvr; i++) {
         if (!check_vr(inst, "fmi3SetBoolean", vr[i], "B")) return fmi3Error;
         if (!check_settable(inst, "fmi3SetBoolean", vr[i])) return fmi3Error;
@@ -206,7 +228,7 @@ fmi3Status fmi3GetString(fmi3Instance c, const fmi3ValueReference vr[], size_t n
                          fmi3String values[], size_t nValues) {
     Instance *inst = INST(c);
     (void)nValues;
-    if (inst == NULL) return fmi3Error;
+    GUARD(c, MASK_GET, "fmi3GetString");
     for (size_t i = 0; i < nvr; i++) {
         if (!check_vr(inst, "fmi3GetString", vr[i], "S")) return fmi3Error;
         values[i] = twin_get_string(inst, vr[i]);
@@ -218,7 +240,7 @@ fmi3Status fmi3SetString(fmi3Instance c, const fmi3ValueReference vr[], size_t n
                          const fmi3String values[], size_t nValues) {
     Instance *inst = INST(c);
     (void)nValues;
-    if (inst == NULL) return fmi3Error;
+    GUARD(c, MASK_SET, "fmi3SetString");
     for (size_t i = 0; i < nvr; i++) {
         if (!check_vr(inst, "fmi3SetString", vr[i], "S")) return fmi3Error;
         if (!check_settable(inst, "fmi3SetString", vr[i])) return fmi3Error;
@@ -230,38 +252,38 @@ fmi3Status fmi3SetString(fmi3Instance c, const fmi3ValueReference vr[], size_t n
 
 /* ---- FMU state (twin_core.h) --------------------------------------------------------------- */
 fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *FMUState) {
-    return (fmi3Status)twin_get_state(INST(c), FMUState);
+    GUARD(c, MASK_ANY, "fmi3GetFMUState");
+    return (fmi3Status)twin_get_state(INST(c), "fmi3GetFMUState", FMUState);
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState FMUState) {
-    return (fmi3Status)twin_set_state(INST(c), FMUState);
+    GUARD(c, MASK_ANY, "fmi3SetFMUState");
+    return (fmi3Status)twin_set_state(INST(c), "fmi3SetFMUState", FMUState);
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *FMUState) {
-    (void)c;
-    if (FMUState == NULL) return fmi3Error;
-    free(*FMUState);
-    *FMUState = NULL;
-    return fmi3OK;
+    GUARD(c, MASK_ANY, "fmi3FreeFMUState");
+    return (fmi3Status)twin_free_state(INST(c), "fmi3FreeFMUState", FMUState);
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState FMUState, size_t *size) {
-    (void)c;
-    (void)FMUState;
+    GUARD(c, MASK_ANY, "fmi3SerializedFMUStateSize");
+    if (twin_state_of(INST(c), "fmi3SerializedFMUStateSize", FMUState) == NULL || size == NULL)
+        return fmi3Error;
     *size = sizeof(State);
     return fmi3OK;
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState FMUState, fmi3Byte serializedState[],
                                  size_t size) {
-    (void)c;
-    if (FMUState == NULL || size < sizeof(State)) return fmi3Error;
-    memcpy(serializedState, FMUState, sizeof(State));
-    return fmi3OK;
+    GUARD(c, MASK_ANY, "fmi3SerializeFMUState");
+    return (fmi3Status)twin_serialize(INST(c), "fmi3SerializeFMUState", FMUState,
+                                      serializedState, size);
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte serializedState[], size_t size,
                                    fmi3FMUState *FMUState) {
+    GUARD(c, MASK_ANY, "fmi3DeserializeFMUState");
     return (fmi3Status)twin_deserialize(INST(c), serializedState, size, FMUState);
 }
 
@@ -273,7 +295,7 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 currentCommunicationPoint,
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
     int status;
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (c == NULL) return fmi3Error;
+    if (c == NULL) return fmi3Error; /* the state is checked by twin_do_step */
     status = twin_do_step(INST(c), "fmi3DoStep", currentCommunicationPoint,
                           communicationStepSize);
     if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
