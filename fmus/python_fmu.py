@@ -50,6 +50,7 @@ _LOADER_COMMON = (
     "pyfmu_core.c",
     "pyfmu_python.c",
     "pyfmu_values.c",
+    "pyfmu_config.c",
 )
 LOADER_FILES = {
     "2.0": (*_LOADER_COMMON, "pyfmu_fmi2.c"),
@@ -142,6 +143,18 @@ def loader_sources(fmi_version: str) -> dict[str, bytes]:
     return {name: _native_bytes(name) for name in LOADER_FILES[fmi_version]}
 
 
+def pyconfig_flags() -> tuple[str, ...]:
+    """Compiler flags for the loader's PyConfig start-up (pyfmu_config.c): the building
+    Python's headers, where it ships them; without them the loader starts Python the
+    pre-PEP 587 way."""
+    import sysconfig
+
+    include = sysconfig.get_paths().get("include")
+    if include and Path(include, "Python.h").exists():
+        return ("-DPF_PYCONFIG", f"-I{include}")
+    return ()
+
+
 def compile_loader(fmi_version: str, cache_dir: Path) -> bytes:
     """The loader library for one FMI version (compiled once per source version into
     ``cache_dir``; the same sources and compiler give the same bytes)."""
@@ -154,7 +167,8 @@ def compile_loader(fmi_version: str, cache_dir: Path) -> bytes:
     sources = loader_sources(fmi_version)
     if fmi_version.startswith("3"):
         sources["pyfmu_fmi3_stubs.c"] = stub_source(FMI3_UNSUPPORTED).encode()
-    digest = hashlib.sha256(repr((cc, LOADER_CFLAGS, sorted(sources.items()))).encode())
+    flags = (*LOADER_CFLAGS, *pyconfig_flags())
+    digest = hashlib.sha256(repr((cc, flags, sorted(sources.items()))).encode())
     cached = cache_dir / f"pyfmu_fmi{fmi_version[0]}-{digest.hexdigest()[:16]}.so"
     if cached.exists():
         return cached.read_bytes()
@@ -166,7 +180,7 @@ def compile_loader(fmi_version: str, cache_dir: Path) -> bytes:
             Path(tmp, name).write_bytes(data)
         out = Path(tmp, "loader.so")
         c_files = sorted(n for n in sources if n.endswith(".c"))
-        cmd = [cc, *LOADER_CFLAGS, f"-I{fmi_headers_dir()}", "-I.", "-o", "loader.so", *c_files]
+        cmd = [cc, *flags, f"-I{fmi_headers_dir()}", "-I.", "-o", "loader.so", *c_files]
         result = subprocess.run(
             [*cmd, "-ldl", "-lpthread"], cwd=tmp, capture_output=True, text=True
         )

@@ -7,6 +7,7 @@
 #define PYFMU_PYTHON_H
 
 #include <sys/types.h>
+#include <wchar.h>
 
 #include "pyfmu_core.h"
 
@@ -45,6 +46,7 @@ typedef ssize_t Py_ssize_t;
     X(Py_ssize_t, PyList_Size, (PyObject *))                                               \
     X(PyObject *, PyList_GetItem, (PyObject *, Py_ssize_t))                                \
     X(int, PyList_SetSlice, (PyObject *, Py_ssize_t, Py_ssize_t, PyObject *))              \
+    X(PyObject *, PyList_GetSlice, (PyObject *, Py_ssize_t, Py_ssize_t))                   \
     X(PyObject *, PySequence_List, (PyObject *))                                           \
     X(int, PySequence_Contains, (PyObject *, PyObject *))                                  \
     X(PyObject *, PyDict_New, (void))                                                      \
@@ -79,9 +81,15 @@ typedef struct {
 
 int pf_read_config(pf_instance *inst, const char *resources, pf_config *cfg);
 void pf_free_config(pf_config *cfg);
-/* Resolve the API from the running interpreter or load and start the recorded one (0 / -1). */
+/* Resolve the API from the running interpreter or load and start the recorded one (0 / -1);
+ * once per loader, under the process-wide start-up lock (see pyfmu_python.c). */
 int pf_start_python(pf_instance *inst, const pf_config *cfg);
-/* 1 once pf_start_python found the host's own interpreter (a Python host: KNEECOSIM_* unused). */
+/* Start the library's interpreter with PyConfig (pyfmu_config.c): 0, -1 (err says why), or 1
+ * when PyConfig cannot be used for that Python here. */
+int pf_config_start(void *handle, const char *version, const wchar_t *home, char *err,
+                    size_t size);
+/* 1 once pf_start_python found the host's own interpreter (a Python host: KNEECOSIM_* unused),
+ * 0 for one that a kneecosim loader started (this FMU's or another's). */
 extern int pf_host_interpreter;
 
 /* Helpers (GIL held): */
