@@ -103,4 +103,3 @@ def test_two_python_fmus_started_from_two_threads(version, fmu_dir, work):
         result = run_host(exe, "threads", "25", first, second)
         assert result.returncode == 0, (result.stdout + result.stderr)[-4000:]
         assert "ok 25 rounds" in result.stdout
-
