@@ -126,30 +126,34 @@ class MpcParams:
     phi_max: float = math.pi / 2  # rad
     # Units of Q and R (docs/physics.md §3 asks them stated): Q = 1 weighs (y - w)^2 with y in
     # degrees; R = 0.5 weighs (dv / v_scale)^2, v normalised by v_scale (rad/s^3).
-    # Tuned (chosen) for [FES] Fig. 14's contrast: 8 rad/s^3 (about 1/190 of |a6 a5 F| ~ 1500
-    # rad/s^3 at 45 deg) with the reference time constant below keeps alpha off both limits
-    # through the 90 -> 45 deg step (0 s at the limit, settling 0.69 s; pole placement: 0.16 s
-    # at alpha = 0 and 0.83 s). Larger scales settle faster but coast at alpha = 0 after the
-    # first pulse (100 rad/s^3: 0.19 s at the limit, settling 0.46 s). None: the span at F = 1.
+    # chosen ([FES] gives Q and R but not the unit of v in R's term, so R's effective weight is
+    # R / v_scale^2 and Q:R = 1:0.5 holds only at v_scale = 1 rad/s^3): 8 rad/s^3, about 1/190
+    # of |a6 a5 F| ~ 1500 rad/s^3 at 45 deg. Reason: it was tuned to give Fig. 14's contrast
+    # (no saturation for MPC) with the reference trajectory extension below; with the paper's
+    # plain set point the report's fragility scan gives the interval over which the Fig. 14
+    # claims hold. None: the span at F = 1.
     v_scale: float | None = 8.0
     # Soft output constraint (chosen): quadratic and exact-penalty weights on the slack (deg),
     # large against Q*Np*(tens of deg)^2 so the constraint only yields when infeasible.
     slack_weight: float = 1e5
     slack_linear_weight: float = 1e3
-    # Reference trajectory over the horizon (Camacho & Bordons' w_{k+i}): starts at the measured
-    # output and joins the set point as exp(-i Ts / tau); 0 = the set point itself (chosen: with
-    # 0 the step overshoots 10 deg; 0.15 s gives none).
-    reference_time_constant: float = 0.15  # s
+    # Reference over the horizon. [FES] eq. (19) tracks y_d itself: 0 s, the paper's law (the
+    # FesController's default). A positive value is a labelled extension (Camacho & Bordons'
+    # reference trajectory w_{k+i}: starts at the measured output and joins the set point as
+    # exp(-i Ts / tau)); the extension cases use 0.15 s (chosen: the shortest that removes the
+    # Fig. 14 step's overshoot).
+    reference_time_constant: float = 0.0  # s
 
 
 @dataclass(frozen=True)
 class PolePlacementParams:
     """[FES] eqs. (16)-(18): closed-loop poles of the error chain e''' + k2 e'' + k1 e' + km e."""
 
-    # Tuned (chosen): two fast poles give a high-gain law that saturates alpha at 0 while braking
-    # a 45 deg step (as [FES] Fig. 14) and a slow one sets its convergence (~0.85 s to 2 deg, vs
-    # ~0.45 s for MPC). All poles beyond about -20 1/s make it limit-cycle with the 25 Hz
-    # pulse-sampled muscle; (-4, -5, -6) never saturates.
+    # chosen ([FES] gives no poles): a slow pole (-3 1/s) sets the convergence and two fast ones
+    # (-20, -25 1/s) give a high-gain law that saturates alpha at 0 while braking a 45 deg step,
+    # as [FES] Fig. 14 shows. Reason: picked to show Fig. 14's contrast, not from the paper; the
+    # report's fragility scan of the slow pole gives the interval over which the Fig. 14 claims
+    # hold. Slow poles alone (-4, -5, -6) never saturate.
     poles: tuple[float, float, float] = (-3.0, -20.0, -25.0)  # 1/s
 
 

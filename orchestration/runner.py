@@ -253,7 +253,7 @@ def run_scenario(
                 case_summary["law"] = case.law
                 case_summary["note"] = case.note
             cases.append(case_summary)
-            runs.append((case.display, data))
+            runs.append((case.display, data, case.law or "paper"))
             if case_summary["status"] == "interrupted":
                 break  # Ctrl-C ends the whole command, not one case
         failed = [c for c in cases if c["status"] not in ENDED_NORMALLY]

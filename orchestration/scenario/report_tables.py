@@ -86,12 +86,57 @@ class ReportExperiment(FileModel):
     )
 
 
+class Perturbation(FileModel):
+    """A physical change to one case that the claim's verdict must be able to turn on."""
+
+    case: PlainName | None = Field(None, description="the case re-run (None: the plain run)")
+    set: dict[VariableRef, Value] = Field(min_length=1, description="start values changed")
+    label: str = Field(description="the perturbation, for a reader (a weaker gain, ...)")
+
+
+class FragilityScan(FileModel):
+    """A one-parameter scan of a chosen value the claim's verdict depends on."""
+
+    parameter: VariableRef = Field(description="the chosen start value scanned")
+    case: PlainName | None = Field(None, description="the case re-run (None: the plain run)")
+    chosen: Real = Field(description="the value the scenario runs (parameters.py: chosen)")
+    values: list[Real] = Field(min_length=2, description="the scan points besides the chosen")
+
+
+class Claim(FileModel):
+    """``[[report.claims]]``: what a figure or table of a paper claims, graded by our runs.
+
+    The verdict is ``reproduced`` when every one of ``checks`` holds (the paper's law),
+    ``reproduced_with_extension`` when they do not but every one of ``extension_checks`` does,
+    else ``not_reproduced``. A check is ``metric@case`` (the scenario's criterion on that metric
+    for that case; ``metric`` alone for a plain run) or a comparison's name.
+    """
+
+    name: PlainName = Field(description="unique over all scenarios")
+    experiment: PlainName = Field(description="the report experiment (section) showing it")
+    figure: str = Field(description="the paper's figure, table or section")
+    statement: str = Field(description="what the paper claims, in its words")
+    paper: str = Field(description="the paper's number, or its words where it gives none")
+    tolerance: str = Field(description="how close ours must be, declared before the run")
+    tolerance_source: str = Field(description="where the tolerance comes from (paper text)")
+    checks: list[str] = Field(min_length=1, description="metric@case or comparison names")
+    extension_checks: list[str] = Field(default_factory=list, description="the same, extensions")
+    falsified_by: Perturbation
+    fragility: list[FragilityScan] = Field(default_factory=list)
+
+
 class ReportSpec(FileModel):
     """``[report]`` of a scenario."""
 
     runs: list[ReportRun] = Field(min_length=1)
     experiments: list[ReportExperiment] = Field(default_factory=list)
     comparisons: list[Comparison] = Field(default_factory=list)
+    claims: list[Claim] = Field(default_factory=list)
+    invariants: dict[str, str] = Field(
+        default_factory=dict,
+        description="criteria (metric names) and comparisons that hold by construction, with "
+        "why: shown as implementation invariants, never counted as reproduction",
+    )
 
     def check(self, scenario: Scenario) -> None:
         """Names refer to this scenario's runs, metrics, criteria and components."""
@@ -124,6 +169,19 @@ class ReportSpec(FileModel):
             for run in comp.runs:
                 if run not in runs:
                     raise fail(f"report.comparisons[{i}].runs: no report run '{run}'")
+        cases = {c.name for c in scenario.cases}
+        for i, claim in enumerate(self.claims):
+            for ref in claim.checks + claim.extension_checks:
+                metric, at, case = ref.partition("@")
+                if at and (metric not in criteria or case not in cases):
+                    raise fail(f"report.claims[{i}] ({claim.name}): no criterion '{ref}'")
+                if not at and ref not in names and ref not in criteria:
+                    raise fail(f"report.claims[{i}] ({claim.name}): no check '{ref}'")
+                if metric in self.invariants:
+                    raise fail(f"report.claims[{i}] ({claim.name}): '{ref}' is an invariant")
+            for where in (claim.falsified_by, *claim.fragility):
+                if where.case is not None and where.case not in cases:
+                    raise fail(f"report.claims[{i}] ({claim.name}): no case '{where.case}'")
         for i, exp in enumerate(self.experiments):
             for run in exp.runs + exp.figure + list(exp.labels):
                 if run not in runs:

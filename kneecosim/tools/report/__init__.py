@@ -41,13 +41,13 @@ def _cmd_report(args: argparse.Namespace) -> int:
             print(f"report: {text}", file=sys.stderr, flush=True)
 
     summary = run_report(out, only, args.build_dir, args.scenarios, args.bench_repeat, log)
-    n = len(summary["checks"])
-    print(
-        f"report: {summary['passed']} of {n} criteria pass, {len(summary['failed'])} fail, "
-        f"in {summary['time']:.1f} s; {summary['index']}"
-    )
+    print(f"report: {summary['headline']}, in {summary['time']:.1f} s; {summary['index']}")
+    for c in summary["claims"]:
+        if c["verdict"] != "reproduced":
+            print(f"  {c['verdict']}: {c['name']} ({c['figure']}): {c['ours']}")
     for c in summary["failed"]:
-        print(f"  FAIL {c.key}: {shown(c)} (bound {c.bound})")
+        if c.kind == "invariant":
+            print(f"  invariant FAILS {c.key}: {shown(c)} (bound {c.bound})")
     if summary["runs_failed"]:
         print(f"report: run(s) failed: {', '.join(summary['runs_failed'])}", file=sys.stderr)
         return 1

@@ -27,6 +27,9 @@ class Check:
     case: str = ""
     law: str = ""
     metric: str = ""
+    kind: str = "claim"  # claim: a physics check; invariant: holds by construction
+    claims: tuple[str, ...] = ()  # the claims it decides
+    ref: str = ""  # how a claim names it: metric@case, metric (a plain run), a comparison
 
 
 @dataclass

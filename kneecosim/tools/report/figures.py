@@ -21,15 +21,28 @@ def experiment_figure(exp: Experiment, ctx: ReportContext, out: Path) -> tuple[P
         return None, f"no figure: {run.error or run.summary.get('message', 'run failed')}"
     from kneecosim.orchestration.outputs.plotting import plot_runs  # matplotlib: only when drawing
 
-    runs = []
-    for name in exp.figure:
-        data = results.data(name)
-        if data is not None and len(data["time"]) > 1:
-            runs.append((exp.labels.get(name, ctx.registry.label(name)), data))
+    runs = figure_runs(exp, ctx)
     if not runs:
         return None, "no figure: the runs failed"
     layout = results.runs[exp.figure[0]].scenario.plot.layout()
     layout["title"] = exp.title
     target = plot_runs(layout, runs, out / "figures" / f"{exp.key}.png")
-    note = "" if len(runs) == len(exp.figure) else "some runs failed and are not drawn"
+    every = sum(len(results.runs[n].cases) for n in exp.figure if n in results.runs)
+    note = "" if len(runs) == every else "some runs failed and are not drawn"
     return target, note
+
+
+def figure_runs(exp: Experiment, ctx: ReportContext) -> list[tuple[str, dict, str]]:
+    """(label, data, law) of every case of the runs the experiment's figure overlays: a run of
+    one case under its report label, a run of several under each case's label."""
+    found = []
+    for name in exp.figure:
+        result = ctx.results.runs.get(name)
+        cases = [c for c in result.cases if c.status == "ok"] if result else []
+        for c in cases:
+            data = c.data()
+            if len(data["time"]) <= 1:
+                continue
+            label = c.label if len(result.cases) > 1 else exp.labels.get(name, ctx.registry.label(name))
+            found.append((label, data, c.law or "paper"))
+    return found

@@ -99,8 +99,62 @@ def _runs(section: dict[str, Any], ctx: ReportContext) -> list[dict[str, Any]]:
     return rows
 
 
-def _section(s: dict[str, Any], ctx: ReportContext) -> dict[str, Any]:
-    exp, checks = s["exp"], s["checks"]
+def _check_row(c: Check) -> dict[str, str]:
+    return {
+        "key": c.key,
+        "label": c.label,
+        "where": c.where,
+        "source": c.source,
+        "bound": c.bound,
+        "value": shown(c),
+        "mark": _mark(c.passed),
+        "claims": ", ".join(c.claims),
+    }
+
+
+VERDICT_MARK = {
+    "reproduced": "PASS",
+    "reproduced_with_extension": "EXT",
+    "not_reproduced": "FAIL",
+}
+
+
+def claim_rows(claims: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The claims as the page shows them."""
+    out = []
+    for c in claims:
+        f = c["falsified_by"]
+        scans = [
+            f"{s['parameter']} (chosen {fmt(s['chosen'])}): holds "
+            + (
+                f"over [{fmt(s['holds_from'])}, {fmt(s['holds_to'])}]"
+                if s["holds_from"] is not None
+                else "not at the chosen value"
+            )
+            + (" KNIFE-EDGE" if s["knife_edge"] else "")
+            + " (scanned: "
+            + ", ".join(
+                f"{fmt(p['value'])} {'holds' if p['holds'] else 'fails'}" for p in s["scanned"]
+            )
+            + ")"
+            for s in c["fragility"]
+        ]
+        out.append(
+            {
+                **c,
+                "mark": VERDICT_MARK[c["verdict"]],
+                "falsified": f"{f['perturbation']}"
+                + (f" (case {f['case']})" if f["case"] else "")
+                + f": {f['verdict']}"
+                + ("" if f["turns_verdict"] else " (verdict NOT turned)"),
+                "scans": scans,
+            }
+        )
+    return out
+
+
+def _section(s: dict[str, Any], ctx: ReportContext, claims: list[dict[str, Any]]) -> dict[str, Any]:
+    exp, checks = s["exp"], [c for c in s["checks"] if c.kind == "claim"]
     figure = None
     if s["figure"] is not None:
         figure = "data:image/png;base64," + base64.b64encode(s["figure"].read_bytes()).decode()
@@ -110,18 +164,8 @@ def _section(s: dict[str, Any], ctx: ReportContext) -> dict[str, Any]:
         "what": exp.what,
         "rows": _rows(s["rows"], checks),
         "note": NOTES.get(exp.key, ""),
-        "checks": [
-            {
-                "key": c.key,
-                "label": c.label,
-                "where": c.where,
-                "source": c.source,
-                "bound": c.bound,
-                "value": shown(c),
-                "mark": _mark(c.passed),
-            }
-            for c in checks
-        ],
+        "checks": [_check_row(c) for c in checks],
+        "claims": claim_rows([c for c in claims if c["experiment"] == exp.key]),
         "figure": figure,
         "wants_figure": bool(exp.figure),
         "figure_note": s["figure_note"],
@@ -147,10 +191,15 @@ def render(
     build_time: float,
     fmus: list[str],
     load_at_start: tuple[float, ...],
+    claims: list[dict[str, Any]] | None = None,
 ) -> str:
     """The whole self-contained index.html."""
+    from kneecosim.tools.report.claims import headline
+
+    claims = claims or []
     checks = [c for s in sections for c in s["checks"]]
-    failed = [c for c in checks if not c.passed]
+    invariants = [c for c in checks if c.kind == "invariant"]
+    failed = [c for c in checks if not c.passed and c.kind == "claim"]
     timing = [["FMU build / up-to-date check", ", ".join(fmus), f"{build_time:.1f} s"]]
     timing += [
         [s["exp"].key, ", ".join(s["new_runs"]) or "-", f"{s['time']:.1f} s"] for s in sections
@@ -160,8 +209,11 @@ def render(
         figures=sum(1 for s in sections if s["figure"] is not None),
         started=started.strftime("%Y-%m-%d %H:%M UTC"),
         total=f"{total:.1f}",
-        passed=len(checks) - len(failed),
-        count=len(checks),
+        headline=headline(claims),
+        claims=claim_rows(claims),
+        not_reproduced=[c for c in claims if c["verdict"] != "reproduced"],
+        invariants=[{**_check_row(c), "anchor": c.experiment} for c in invariants],
+        invariants_passed=sum(c.passed for c in invariants),
         cpus=os.cpu_count(),
         load_start=f"{load_at_start[0]:.2f}",
         load_end=f"{os.getloadavg()[0]:.2f}",
@@ -175,7 +227,7 @@ def render(
             }
             for c in failed
         ],
-        sections=[_section(s, ctx) for s in sections],
+        sections=[_section(s, ctx, claims) for s in sections],
         parameter_tables=parameter_tables(),
         fibre_table=fibre_length_report(),
         software=software_versions(),

@@ -88,7 +88,7 @@ def _aan_assist(r: Results) -> tuple[list[Row], list[Check]]:
             f"wearer {fmt(m('peak_wearer_torque_strong'), 'N m')}; orthosis "
             f"{fmt(m('peak_tau_e_strong'), 'N m')}",
             "bound (chosen): orthosis peak < 40 % of the passive peaks",
-            "aan_assist.strong_over_passive*",
+            "aan_assist/realistic.strong_over_passive*",
         ),
         Row(
             "weaker effort (32-49 s)",
@@ -96,14 +96,14 @@ def _aan_assist(r: Results) -> tuple[list[Row], list[Check]]:
             f"wearer {fmt(m('peak_wearer_weak'), 'N m')}; orthosis "
             f"{fmt(m('peak_tau_e_weak'), 'N m')}",
             "bound (chosen): orthosis peak above the strong window's",
-            "aan_assist.weak_over_strong",
+            "aan_assist/realistic.weak_over_strong",
         ),
         Row(
             "EMG torque estimate",
             "no number (no torque sensor on the subject)",
             None,
             "compared: the EMG estimate tau_h against the wearer model's true torque",
-            "aan_assist.*correlation*",
+            "aan_assist/realistic.*correlation*",
         ),
         Row(
             "real time",
@@ -184,7 +184,7 @@ def _aan_resist(r: Results) -> tuple[list[Row], list[Check]]:
             f"{fmt(m('min_lambda_1'))} (wearer peak {fmt(m('peak_wearer_1'), 'N m')})",
             f"13 would need |tau_h - tau_hd| = {fmt(needed_delta(13.0, 0.0, gains), 'N m')} "
             "at e = 0",
-            "aan_resist.*lambda_1",
+            "aan_resist/realistic.*lambda_1",
         ),
         Row(
             "lambda, -10 N m against extension (14-16.5 s)",
@@ -212,14 +212,14 @@ def _aan_resist(r: Results) -> tuple[list[Row], list[Check]]:
             "each time the orthosis regains the trajectory",
             None,
             "",
-            "aan_resist.recovery_time_*",
+            "aan_resist/realistic.recovery_time_*",
         ),
         Row(
             "lambda after the disturbances",
             "regains its initial value",
             f"{fmt(m('lambda_end'))} at the end (26 s)",
             "",
-            "aan_resist.lambda_after*",
+            "aan_resist/realistic.lambda_after*",
         ),
     ]
     resist = r.runs.get("aan_resist")

@@ -80,9 +80,10 @@ def _fes_models(r: Results) -> tuple[list[Row], list[Check]]:
             "contraction-relaxation cycle at the 25 Hz pulse rate (no number)",
             f"pulse ripple (median peak to peak per pulse period, 1-4 s): original "
             f"{fmt(ripple.get('full'), 'N')}, simplified {fmt(ripple.get('simplified'), 'N')}",
-            "the force minus its moving average over one pulse period; docs/physics.md §2 expected "
-            "40-70 N, parameters.py (DEMAR_STRONG_RIPPLE) explains the ~6 N of U_r = 1.33/s; "
-            "no agreed bound",
+            "the force minus its moving average over one pulse period; its size follows from "
+            "the relaxation rate U_r = 1.33/s between pulses (docs/physics.md §2; parameters.py "
+            "DEMAR_STRONG_RIPPLE is a faster-relaxing preset)",
+            "fes_models.force_ripple*",
         ),
     ]
     return rows, []

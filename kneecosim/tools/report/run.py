@@ -160,6 +160,7 @@ def criteria_checks(result: RunResult, experiment: str) -> list[Check]:
                     c.name or "",
                     c.law,
                     spec.metric,
+                    ref=f"{spec.metric}@{c.name}" if c.name else spec.metric,
                 )
             )
     return out
@@ -203,7 +204,7 @@ def comparison_checks(exp: Experiment, ctx: ReportContext) -> list[Check]:
             shown=shown,
         )
         cases = [ctx.results.case(run) for run in comp.runs]
-        c.experiment, c.metric = exp.key, comp.metric
+        c.experiment, c.metric, c.ref = exp.key, comp.metric, comp.name
         c.case = " vs ".join(
             f"{run}/{k.name}" if k and k.name else run for run, k in zip(comp.runs, cases)
         )
@@ -212,8 +213,35 @@ def comparison_checks(exp: Experiment, ctx: ReportContext) -> list[Check]:
     return out
 
 
-def report_json(sections: list[dict[str, Any]]) -> dict[str, Any]:
-    """DIR/report.json: every row (experiment, case, law, metric, value, bound, passed)."""
+def mark_kinds(sections: list[dict[str, Any]], claims: list[dict[str, Any]]) -> None:
+    """Each check's kind (an invariant of its scenario's ``[report] invariants``, else a claim's
+    check) and the claims it decides."""
+    from kneecosim.orchestration.scenario.schema import load_scenario
+
+    invariants: dict[Path, dict[str, str]] = {}
+    deciding: dict[tuple[str, str], list[str]] = {}
+    for claim in claims:
+        for c in claim["checks"]:
+            deciding.setdefault((claim["scenario"], c["check"]), []).append(claim["name"])
+    for s in sections:
+        path = s["exp"].scenario
+        if path not in invariants:
+            report = load_scenario(path).report
+            invariants[path] = dict(report.invariants) if report else {}
+        for c in s["checks"]:
+            ref = c.ref or c.key.rsplit(".", 1)[-1]
+            reason = invariants[path].get(ref.partition("@")[0])
+            if reason is not None:
+                c.kind, c.source = "invariant", f"{reason} ({c.source})" if c.source else reason
+            c.claims = tuple(deciding.get((path.name, ref), ()))
+
+
+def report_json(
+    sections: list[dict[str, Any]], claims: list[dict[str, Any]] | None = None
+) -> dict[str, Any]:
+    """DIR/report.json: the claims with their verdicts, and every row (experiment, case, law,
+    metric, value, bound, passed, kind: claim or invariant)."""
+    from kneecosim.tools.report.claims import VERDICTS, headline
 
     def number(value: Any) -> Any:
         if isinstance(value, float) and not math.isfinite(value):
@@ -233,11 +261,34 @@ def report_json(sections: list[dict[str, Any]]) -> dict[str, Any]:
             "bound": c.bound,
             "passed": c.passed,
             "source": c.source,
+            "kind": c.kind,
+            "claims": list(c.claims),
         }
         for s in sections
         for c in s["checks"]
     ]
-    return {"rows": rows, "passed": sum(r["passed"] for r in rows), "total": len(rows)}
+    claims = [_numbers(c, number) for c in claims or []]
+    counts = {v: sum(c["verdict"] == v for c in claims) for v in VERDICTS}
+    invariant_rows = [r for r in rows if r["kind"] == "invariant"]
+    return {
+        "headline": headline(claims),
+        "verdicts": counts,
+        "claims": claims,
+        "rows": rows,
+        "invariants": {
+            "passed": sum(r["passed"] for r in invariant_rows),
+            "total": len(invariant_rows),
+        },
+    }
+
+
+def _numbers(value: Any, number: Callable[[Any], Any]) -> Any:
+    """``value`` with every non-finite float as a string (JSON has no inf or NaN)."""
+    if isinstance(value, dict):
+        return {k: _numbers(v, number) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_numbers(v, number) for v in value]
+    return number(value)
 
 
 def run_report(
@@ -252,6 +303,7 @@ def run_report(
     from kneecosim.app.resolve import fmu_resolver
     from kneecosim.resources import scenarios_dir
     from kneecosim.tools.report.analysis import analyse
+    from kneecosim.tools.report.claims import evaluate_claims
     from kneecosim.tools.report.figures import experiment_figure
     from kneecosim.tools.report.render import render
 
@@ -312,15 +364,19 @@ def run_report(
                 "time": time.perf_counter() - t0,
             }
         )
+    claims = evaluate_claims(ctx, {e.key for e in experiments}, out / "runs" / "claims", log)
+    mark_kinds(sections, claims)
     total = time.perf_counter() - t_start
-    page = render(sections, ctx, started, total, build_time, fmus, load_at_start)
+    page = render(sections, ctx, started, total, build_time, fmus, load_at_start, claims)
     (out / "index.html").write_text(page, encoding="utf-8")
-    table = report_json(sections)
+    table = report_json(sections, claims)
     (out / "report.json").write_text(json.dumps(table, indent=1) + "\n", encoding="utf-8")
     every = [c for s in sections for c in s["checks"]]
     return {
         "index": out / "index.html",
         "json": out / "report.json",
+        "claims": claims,
+        "headline": table["headline"],
         "checks": every,
         "passed": sum(c.passed for c in every),
         "failed": [c for c in every if not c.passed],
