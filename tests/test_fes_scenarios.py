@@ -28,23 +28,38 @@ def step_pp(resolve):
     return run_case("fes_step", "pole_placement", resolve)
 
 
-def test_fes_step_mpc_meets_its_acceptance(step_mpc):
+@pytest.fixture(scope="module")
+def step_reference(resolve):
+    return run_case("fes_step", "mpc_reference", resolve)
+
+
+def test_paper_law_mpc_converges_within_the_angle_bounds(step_mpc):
+    """[FES] section 4: the paper's MPC (tracking y_d itself) converges to 45 deg with the knee
+    inside 0..90 deg; whether it also settles fast and unsaturated is graded by the report's
+    claims (verdicts, not assertions)."""
     summary, data = step_mpc
-    assert not failed_criteria(summary), failed_criteria(summary)
-    after = data["time"] >= 3.0
+    after = data["time"] >= 5.0
     assert np.all(np.abs(data["knee.phi"][after] * DEG - 45.0) <= 2.0)
     assert np.all((data["knee.phi"] * DEG >= 0.0) & (data["knee.phi"] * DEG <= 90.5))
+    assert summary["metrics"]["alpha_command_out_of_range"] == 0
 
 
-def test_fig14_contrast_pp_saturates_mpc_does_not(step_mpc, step_pp):
-    """[FES] section 4: PP saturates its input in the transient, MPC does not; MPC converges
-    faster. alpha is clipped, so the evidence is the time at the limit and PP's command."""
-    mpc, pp = step_mpc[0]["metrics"], step_pp[0]["metrics"]
-    assert not failed_criteria(step_pp[0]), failed_criteria(step_pp[0])
+def test_fig14_contrast_pp_saturates_reference_trajectory_mpc_does_not(step_reference, step_pp):
+    """[FES] section 4: PP saturates its input in the transient; the MPC extension with a
+    reference trajectory does not, and converges faster. alpha is clipped, so the evidence is
+    the time at the limit and PP's command."""
+    ref, pp = step_reference[0]["metrics"], step_pp[0]["metrics"]
+    assert not failed_criteria(step_reference[0]), failed_criteria(step_reference[0])
     assert math.isfinite(pp["settling_time"])
-    assert mpc["settling_time"] < pp["settling_time"]
-    assert mpc["alpha_saturated_time"] == 0.0 < pp["alpha_saturated_time"]
+    assert ref["settling_time"] < pp["settling_time"]
+    assert ref["alpha_saturated_time"] == 0.0 < pp["alpha_saturated_time"]
     assert pp["alpha_command_min"] < 0.0  # PP asks for what no stimulation can give
+
+
+def test_reference_trajectory_removes_the_paper_law_overshoot(step_mpc, step_reference):
+    """The one difference between the two cases is the reference over the horizon: the
+    trajectory that starts at the measured angle brakes earlier than the set point itself."""
+    assert step_reference[0]["metrics"]["overshoot_deg"] < step_mpc[0]["metrics"]["overshoot_deg"]
 
 
 def test_pole_placement_is_eq16_without_integral_action(step_pp):
@@ -75,7 +90,10 @@ def test_mismatch_paper_law_rows_and_offset_free_extension(resolve, tmp_path):
     )
     assert summary["status"] == "ok", summary["message"]
     bad = {c["case"]: failed_criteria(c) for c in summary["cases"] if failed_criteria(c)}
-    assert not bad, bad
+    # the paper's law has no integral action: the gravity mismatches (and only they) end off
+    # 45 deg, so their final-error criterion fails (the report's fig16_mass / fig16_cog)
+    assert set(bad) == {"mass_plus20", "mass_minus20", "cog_plus20", "cog_minus20"}, bad
+    assert all(m and all(x.startswith("ends within 2 deg") for x in m) for m in bad.values()), bad
     by = {c["case"]: c for c in summary["cases"]}
     for name in ("mass_plus20", "mass_minus20", "cog_plus20", "cog_minus20"):
         assert by[name]["law"] == "paper"

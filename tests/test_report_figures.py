@@ -81,7 +81,8 @@ def test_every_line_is_distinguishable_and_nothing_overlaps(exp):
             assert len(set(colours)) == len(colours), (exp.key, colours)
             for ln in lines:
                 label = ln.get_label()
-                run = next((lab for lab in laws if label == lab or label.endswith(f"({lab})")), None)
+                own = (lab for lab in laws if label == lab or label.endswith(f"({lab})"))
+                run = next(own, None)
                 if run is not None:
                     want = "-" if laws[run] == "paper" else "--"
                     assert ln.get_linestyle() == want, (exp.key, label)
@@ -96,7 +97,8 @@ def test_a_crowded_figure_becomes_small_multiples_and_overlap_is_detected():
     import matplotlib.pyplot as plt
 
     t = np.linspace(0, 1, 50)
-    runs = [(f"r{k}", {"time": t, "a.x": t * k}, "paper" if k < 9 else "extension") for k in range(13)]
+    laws = ["paper"] * 9 + ["extension"] * 4
+    runs = [(f"r{k}", {"time": t, "a.x": t * k}, law) for k, law in enumerate(laws)]
     fig = draw_runs({"panels": [{"signals": ["a.x"]}]}, runs)
     try:
         counts = [len(ax.get_lines()) for ax in fig.axes]

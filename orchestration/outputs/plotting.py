@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 from typing import Any
 
@@ -153,9 +152,7 @@ def _draw_panel(
                 name = run_label
             else:
                 name = f"{lab} ({run_label})"
-            ax.plot(
-                t, data[sig] * sc, line_style(law), color=next(colour), label=name, lw=1.2
-            )
+            ax.plot(t, data[sig] * sc, line_style(law), color=next(colour), label=name, lw=1.2)
 
 
 def save_figure(fig: Any, path: Path, extra_formats: tuple[str, ...] = (), dpi: int = 150) -> Path:

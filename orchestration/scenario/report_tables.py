@@ -92,6 +92,10 @@ class Perturbation(FileModel):
     case: PlainName | None = Field(None, description="the case re-run (None: the plain run)")
     set: dict[VariableRef, Value] = Field(min_length=1, description="start values changed")
     label: str = Field(description="the perturbation, for a reader (a weaker gain, ...)")
+    others: dict[PlainName, dict[VariableRef, Value]] = Field(
+        default_factory=dict,
+        description="further cases re-run with their own changes as part of the same perturbation",
+    )
 
 
 class FragilityScan(FileModel):
@@ -179,9 +183,10 @@ class ReportSpec(FileModel):
                     raise fail(f"report.claims[{i}] ({claim.name}): no check '{ref}'")
                 if metric in self.invariants:
                     raise fail(f"report.claims[{i}] ({claim.name}): '{ref}' is an invariant")
-            for where in (claim.falsified_by, *claim.fragility):
-                if where.case is not None and where.case not in cases:
-                    raise fail(f"report.claims[{i}] ({claim.name}): no case '{where.case}'")
+            named = [w.case for w in (claim.falsified_by, *claim.fragility)]
+            for case in [*named, *claim.falsified_by.others]:
+                if case is not None and case not in cases:
+                    raise fail(f"report.claims[{i}] ({claim.name}): no case '{case}'")
         for i, exp in enumerate(self.experiments):
             for run in exp.runs + exp.figure + list(exp.labels):
                 if run not in runs:

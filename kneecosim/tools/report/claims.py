@@ -118,22 +118,27 @@ def grade(spec: ClaimSpec, lookup: Lookup) -> Graded:
 
 
 def _holds(spec: ClaimSpec, case: str | None, lookup: Lookup) -> bool:
-    """Whether the group of checks (paper law or extension) that reads ``case`` holds."""
-    ext = any(ref.partition("@")[2] == case for ref in spec.claim.extension_checks)
+    """Whether the claim holds for the law of ``case``: every paper-law check when the case is
+    one of the paper's law, every extension check when it is an extension."""
+    law = next((c.law for c in spec.scenario_model.cases if c.name == case), None)
+    ext = law not in (None, "paper") and bool(spec.claim.extension_checks)
     refs = spec.claim.extension_checks if ext else spec.claim.checks
     return all(check_value(spec, ref, lookup)["holds"] for ref in refs)
 
 
 def perturbed_lookup(
-    spec: ClaimSpec, ctx: ReportContext, out: Path, case: str | None, changes: dict[str, Any]
+    spec: ClaimSpec, ctx: ReportContext, out: Path, changes: dict[str | None, dict[str, Any]]
 ) -> Lookup:
-    """The report's metric lookup with ``case`` re-run (native twins) with ``changes``."""
-    metrics = rerun(spec, ctx, out, case, changes)
-    run = spec.runs.get(case)
+    """The report's metric lookup with each case of ``changes`` re-run (native twins) with
+    its changes."""
+    rerun_metrics = {
+        (spec.runs.get(case), case): rerun(spec, ctx, out / (case or "run"), case, changed)
+        for case, changed in changes.items()
+    }
 
     def lookup(name: str, metric: str, at: str | None) -> float | None:
-        if name == run and at == case:
-            value = metrics.get(metric)
+        if (name, at) in rerun_metrics:
+            value = rerun_metrics[(name, at)].get(metric)
             return None if value is None else float(value)
         return ctx.results.metric(name, metric, at)
 
@@ -172,7 +177,7 @@ def fragility(spec: ClaimSpec, ctx: ReportContext, out: Path, base: Lookup) -> l
         points = {scan.chosen: _holds(spec, scan.case, base)}
         for i, value in enumerate(scan.values):
             folder = out / f"{n}_{i}"
-            look = perturbed_lookup(spec, ctx, folder, scan.case, {scan.parameter: value})
+            look = perturbed_lookup(spec, ctx, folder, {scan.case: {scan.parameter: value}})
             points[value] = _holds(spec, scan.case, look)
         found.append(interval(scan.parameter, scan.chosen, points))
     return found
@@ -203,8 +208,15 @@ def interval(parameter: str, chosen: float, points: dict[float, bool]) -> dict[s
     }
 
 
-def evaluate_claims(ctx: ReportContext, experiments: set[str], out: Path, log) -> list[dict]:
-    """Every claim of the selected experiments graded, re-run perturbed and scanned."""
+def evaluate_claims(
+    ctx: ReportContext,
+    experiments: set[str],
+    out: Path,
+    log: Callable[[str], None],
+    scans: bool = True,
+) -> list[dict[str, Any]]:
+    """Every claim of the selected experiments graded, re-run perturbed and (``scans``) its
+    chosen values scanned."""
     graded = []
     base: Lookup = ctx.results.metric
     for spec in claim_specs(ctx, experiments):
@@ -212,9 +224,10 @@ def evaluate_claims(ctx: ReportContext, experiments: set[str], out: Path, log) -
         mine = grade(spec, base)
         log(f"claim {claim.name}: {mine.verdict}; re-running {claim.falsified_by.label}")
         pert = claim.falsified_by
-        look = perturbed_lookup(spec, ctx, out / "falsify" / claim.name, pert.case, pert.set)
+        changes = {pert.case: dict(pert.set), **{k: dict(v) for k, v in pert.others.items()}}
+        look = perturbed_lookup(spec, ctx, out / "falsify" / claim.name, changes)
         turned = grade(spec, look)
-        scans = fragility(spec, ctx, out / "fragility" / claim.name, base)
+        scanned = fragility(spec, ctx, out / "fragility" / claim.name, base) if scans else []
         graded.append(
             {
                 "name": claim.name,
@@ -233,11 +246,12 @@ def evaluate_claims(ctx: ReportContext, experiments: set[str], out: Path, log) -
                     "perturbation": pert.label,
                     "case": pert.case,
                     "set": dict(pert.set),
+                    "others": {k: dict(v) for k, v in pert.others.items()},
                     "verdict": turned.verdict,
                     "turns_verdict": turned.verdict != mine.verdict,
                     "checks": turned.checks,
                 },
-                "fragility": scans,
+                "fragility": scanned,
             }
         )
     return graded
@@ -265,3 +279,18 @@ def headline(claims: list[dict[str, Any]]) -> str:
         f"{count['reproduced_with_extension']} more only with an extension, "
         f"{count['not_reproduced']} not reproduced"
     )
+
+
+def runs_claims_read(specs: list[ClaimSpec]) -> list[str]:
+    """The report runs whose metrics the claims' checks read."""
+    needed: list[str] = []
+    for spec in specs:
+        comparisons = _comparisons(spec)
+        for ref in spec.claim.checks + spec.claim.extension_checks:
+            metric, at, case = ref.partition("@")
+            if not at and metric in comparisons:
+                names = comparisons[metric].runs
+            else:
+                names = [spec.runs[case if at else None]]
+            needed += [n for n in names if n not in needed]
+    return needed

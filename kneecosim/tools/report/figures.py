@@ -43,6 +43,7 @@ def figure_runs(exp: Experiment, ctx: ReportContext) -> list[tuple[str, dict, st
             data = c.data()
             if len(data["time"]) <= 1:
                 continue
-            label = c.label if len(result.cases) > 1 else exp.labels.get(name, ctx.registry.label(name))
+            own = exp.labels.get(name, ctx.registry.label(name))
+            label = c.label if len(result.cases) > 1 else own
             found.append((label, data, c.law or "paper"))
     return found

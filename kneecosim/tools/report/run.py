@@ -93,8 +93,11 @@ class ReportContext:
     measured: dict[str, Any] = field(default_factory=dict)
 
 
-def execute_run(spec: RunSpec, ctx: ReportContext, out: Path, figure: bool) -> RunResult:
-    """One ``run_scenario`` call; a failure is recorded, never raised."""
+def execute_run(
+    spec: RunSpec, ctx: ReportContext, out: Path, figure: bool, native: bool = False
+) -> RunResult:
+    """One ``run_scenario`` call (``native``: every block as its C twin); a failure is
+    recorded, never raised."""
     from kneecosim.orchestration.runner import run_scenario
     from kneecosim.orchestration.scenario.schema import apply_overrides, load_scenario
 
@@ -104,6 +107,10 @@ def execute_run(spec: RunSpec, ctx: ReportContext, out: Path, figure: bool) -> R
     if spec.cases is not None:  # the report run's cases only
         chosen = [c for c in scenario.cases if c.name in spec.cases]
         scenario = scenario.model_copy(update={"cases": chosen})
+    if native:
+        from kneecosim.app.native import native_scenario
+
+        scenario, _ = native_scenario(scenario)
     error = None
     try:
         summary = run_scenario(scenario, folder, ctx.resolve, dict(spec.overrides), figure=figure)
