@@ -161,8 +161,9 @@ def test_legends_are_kept_off_the_data(place):
     }
     fig = draw_runs(layout, _runs(9))
     assert legends_on_data(fig) == []
-    # the second panel repeats the first's runs and colours: one legend only
-    assert sum(ax.get_legend() is not None for ax in fig.axes) == 1
+    # nine runs are two columns of small multiples (5 + 4 lines); in each column the second
+    # panel repeats the first's runs and colours: one legend per column
+    assert sum(ax.get_legend() is not None for ax in fig.axes) == 2
     plt.close(fig)
 
 

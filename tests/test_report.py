@@ -153,9 +153,10 @@ def test_report_json_holds_every_row_as_the_runs_measured_it(report):
     table = json.loads((out / "report.json").read_text(encoding="utf-8"))
     rows = {r["key"]: r for r in table["rows"]}
     criteria = _criteria(page)
-    assert set(rows) == set(criteria) and table["total"] == len(criteria)
+    assert set(rows) == set(criteria) and len(table["rows"]) == len(criteria)
     for key, row in rows.items():
         assert {"experiment", "case", "law", "metric", "value", "bound", "passed"} <= set(row)
+        assert row["kind"] in ("claim", "invariant"), key
         assert ("PASS" if row["passed"] else "FAIL") == criteria[key][1], key
         run, _, metric = key.partition(".")
         folder = out / "runs" / run  # run or run/case
@@ -213,3 +214,33 @@ def test_chromium_renders_every_image(report, tmp_path):
     ).stdout
     rendered = re.search(r'data-rendered="(\d+)"', dom)
     assert rendered is not None and int(rendered.group(1)) == len(ONLY)
+
+
+def test_report_json_grades_claims_and_counts_only_them(report):
+    """report.json's claims: every key a reader needs, a verdict of three, the falsifying
+    perturbation's verdict, the fragility of the chosen values; the headline counts claims."""
+    out, _, page = report
+    table = json.loads((out / "report.json").read_text(encoding="utf-8"))
+    claims = table["claims"]
+    assert {c["experiment"] for c in claims} == set(ONLY)
+    keys = {"experiment", "figure", "statement", "paper", "ours", "tolerance"}
+    keys |= {"tolerance_source", "law", "verdict", "falsified_by", "fragility"}
+    for c in claims:
+        assert keys <= set(c), c["name"]
+        assert c["verdict"] in ("reproduced", "reproduced_with_extension", "not_reproduced")
+        assert {"perturbation", "verdict"} <= set(c["falsified_by"])
+        for scan in c["fragility"]:
+            assert {"parameter", "chosen", "holds_from", "holds_to", "knife_edge"} <= set(scan)
+    counts = table["verdicts"]
+    assert sum(counts.values()) == len(claims)
+    assert table["headline"].startswith(f"{counts['reproduced']} of {len(claims)} claims")
+    assert "criteria pass" not in html.unescape(page)
+    # aan_passive's RMS claim lists the fragility of the gear efficiency
+    passive = next(c for c in claims if c["name"] == "fig5_passive_rms")
+    eta = next(s for s in passive["fragility"] if s["parameter"] == "motor.gear_efficiency")
+    assert eta["chosen"] == 0.75
+    # invariants are rows of their own kind, shown in their own section
+    invariants = [r for r in table["rows"] if r["kind"] == "invariant"]
+    assert invariants and all(r["metric"] == "alpha_command_out_of_range" for r in invariants)
+    section = html.unescape(page).split('id="invariants"', 1)[1].split("</table>", 1)[0]
+    assert all(r["key"] in section for r in invariants)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -58,6 +59,15 @@ def fmt(value: Any, unit: str = "", digits: int = 3) -> str:
         text = f"{v:.0f}" if abs(v) >= 10**digits else f"{v:.{digits}g}"
         return f"{text} {unit}" if unit else text
     return str(value)
+
+
+#: a metric named in a note: ``{metric}`` (the case's own metric), filled in when rendered
+NOTE_METRIC = re.compile(r"\{([A-Za-z_][A-Za-z0-9_]*)\}")
+
+
+def fill_note(note: str | None, metrics: dict[str, Any]) -> str:
+    """A case's note with every ``{metric}`` replaced by the run's value of that metric."""
+    return NOTE_METRIC.sub(lambda m: fmt(metrics.get(m.group(1))), note or "")
 
 
 def bound_text(lo: float | None, hi: float | None, strict: bool = False) -> str:

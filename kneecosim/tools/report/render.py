@@ -12,7 +12,7 @@ from typing import Any
 import jinja2
 
 from kneecosim.tools.report.analysis import NOTES
-from kneecosim.tools.report.checks import Check, Row, fmt
+from kneecosim.tools.report.checks import Check, Row, fill_note, fmt
 from kneecosim.tools.report.muscle_table import fibre_length_report
 from kneecosim.tools.report.provenance import parameter_tables, run_parameters, software_versions
 from kneecosim.tools.report.run import ReportContext
@@ -74,7 +74,8 @@ def _runs(section: dict[str, Any], ctx: ReportContext) -> list[dict[str, Any]]:
                     "run": name + (f"/{c.name}" if c.name else ""),
                     "scenario": run.spec.scenario.name,
                     "overrides": overrides,
-                    "law": (law.law or "") + (f": {law.note}" if law and law.note else "")
+                    "law": (law.law or "")
+                    + (f": {fill_note(law.note, c.metrics)}" if law and law.note else "")
                     if law
                     else "",
                     "status": c.status + ("" if c.status == "ok" else f": {c.message}"),

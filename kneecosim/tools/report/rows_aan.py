@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from kneecosim.tools.report.checks import Check, Row, check, fmt
+from kneecosim.tools.report.checks import Check, Row, check, fill_note, fmt
 from kneecosim.tools.report.run import Results
 
 DEG = 180.0 / math.pi
@@ -236,7 +236,7 @@ def _aan_resist(r: Results) -> tuple[list[Row], list[Check]]:
                 + "; min lambda "
                 + " / ".join(fmt(mm.get(f"min_lambda_{i}")) for i in (1, 2, 3))
                 + f"; lambda after the first {fmt(mm.get('lambda_after_1'))}",
-                notes.get(c.name)
+                fill_note(notes.get(c.name), c.metrics)
                 or "realistic: encoder counts and noise, drive friction and gear losses, loop "
                 "delay, torque bandwidth, EMG noise and gain drift; ideal: exact states and "
                 "command (docs/physics.md section 5a)",
@@ -246,17 +246,28 @@ def _aan_resist(r: Results) -> tuple[list[Row], list[Check]]:
     return rows, checks
 
 
-LAMBDA_NOTE = (
-    "Why the lambda values differ from the paper's: eq. (11) is implemented as written, with the "
-    "paper's gains (lambda0 = 40, K1 = 10, K2 = 1) in SI units (e in rad, torques in N m). At "
-    "zero error and no effort it gives exactly lambda0 = 40, so the paper's 50 at rest cannot "
-    "come from these gains; with K2 = 1 per N m an 18 N m effort divides lambda by about 19, "
-    "far below 13; and at 60 deg against 10 N m, 1 + K1 |e| = 11.5 is nearly cancelled by "
-    "1 + K2 |tau_h - tau_hd| = 11, giving about 42, not 160. The paper's curves need either "
-    "other gains or units than the ones stated (e.g. a much smaller effective "
-    "|tau_h - tau_hd|: the values it would need are in the table), which the paper does not "
-    "give (docs/physics.md §5). We report the difference rather than bend the law to the plot. Our "
-    "runs also differ in kind: our orthosis holds the error to a few degrees, so eq. (11)'s "
-    "denominator wins and lambda falls during all three resistances, whereas the paper's "
-    "error grew to 60 and 17 deg in the last two and its lambda rose."
-)
+def lambda_note(gains: dict[str, float]) -> str:
+    """Why lambda differs from [AAN] Fig. 6: eq. (11) evaluated (not typed) at the paper's
+    instants, with the paper's stated gains."""
+    g = gains
+    at60 = math.radians(60.0)
+    return (
+        "Why the lambda values differ from the paper's: eq. (11) is implemented as written, with "
+        f"the paper's gains (lambda0 = {fmt(g['lambda0'])}, K1 = {fmt(g['K1'])}, K2 = "
+        f"{fmt(g['K2'])}) in SI units (e in rad, torques in N m). At zero error and no effort it "
+        f"gives exactly lambda0 = {fmt(eq11(0.0, 0.0, g))}, so the paper's 50 at rest cannot come "
+        f"from these gains; an 18 N m effort divides lambda by {fmt(1 + g['K2'] * 18.0)}, giving "
+        f"{fmt(eq11(0.0, 18.0, g))}, far below 13; and at 60 deg against 10 N m, 1 + K1 |e| = "
+        f"{fmt(1 + g['K1'] * at60)} is nearly cancelled by 1 + K2 |tau_h - tau_hd| = "
+        f"{fmt(1 + g['K2'] * 10.0)}, giving {fmt(eq11(at60, 10.0, g))}, not 160. The paper's "
+        "curves need either other gains or units than the ones stated (e.g. a much smaller "
+        "effective |tau_h - tau_hd|: the values it would need are in the table), which the paper "
+        "does not give (docs/physics.md §5). We report the difference rather than bend the law "
+        "to the plot. Our runs also differ in kind: our orthosis holds the error to a few "
+        "degrees (the table's max errors), so eq. (11)'s denominator wins and lambda falls "
+        "during all three resistances, whereas the paper's error grew to 60 and 17 deg in the "
+        "last two and its lambda rose."
+    )
+
+
+LAMBDA_NOTE = lambda_note(AAN_PAPER_GAINS)

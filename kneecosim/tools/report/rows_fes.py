@@ -7,7 +7,7 @@ import statistics
 
 import numpy as np
 
-from kneecosim.tools.report.checks import Check, Row, fmt
+from kneecosim.tools.report.checks import Check, Row, fill_note, fmt
 from kneecosim.tools.report.run import Results
 
 DEG = 180.0 / math.pi
@@ -263,7 +263,7 @@ def _fes_mismatch(r: Results) -> tuple[list[Row], list[Check]]:
                 f"{fmt(c.metrics.get('final_drift_deg'), 'deg')} over 7-10 s"
                 if c.status == "ok"
                 else "not measured",
-                notes.get(c.name)
+                fill_note(notes.get(c.name), c.metrics)
                 or "each parameter 20 % off (Table 4's spread is 2-13 %). The mark is whether it "
                 "settles (drift) with its command in bounds, not where: the paper's law has no "
                 "integral action, so a gravity mismatch (mass, centre of gravity) settles off "
