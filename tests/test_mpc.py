@@ -34,8 +34,12 @@ def _chain_outputs(z, v_seq, Ts):
     return np.array(out)
 
 
-def test_condensed_qp_matches_direct_cost_minimisation():
-    """Unconstrained case: the first move equals the minimiser of eq. (19) written directly."""
+@pytest.mark.parametrize("tau_ref", [0.0, 0.15])
+def test_condensed_qp_matches_direct_cost_minimisation(tau_ref):
+    """Unconstrained case: the first move equals the minimiser of eq. (19) written directly, on
+    y_d itself (the paper's law, the default) and on the reference-trajectory extension."""
+    assert DEFAULT_MPC.reference_time_constant == 0.0
+    P = replace(DEFAULT_MPC, reference_time_constant=tau_ref)
     vs = 100.0
     mpc = ChainMpc(vs, P)
     z = (math.radians(70.0), -0.4, 3.0)
@@ -46,7 +50,8 @@ def test_condensed_qp_matches_direct_cost_minimisation():
     assert sol.exitflag >= 1 and sol.slack == pytest.approx(0.0, abs=1e-9)
     taus = P.Ts * np.arange(1, P.Np + 1)
     r = (ref[0] + ref[1] * taus + ref[2] * taus**2 / 2 + ref[3] * taus**3 / 6) * DEG
-    r = r + np.exp(-taus / P.reference_time_constant) * (z[0] - ref[0]) * DEG
+    if tau_ref > 0.0:  # the extension: from the measured output towards the set point
+        r = r + np.exp(-taus / tau_ref) * (z[0] - ref[0]) * DEG
 
     def cost(w):
         v_seq = [w[min(j, P.Nu - 1)] * vs for j in range(P.Np)]

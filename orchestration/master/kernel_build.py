@@ -88,7 +88,7 @@ def build_folder() -> Path:
     env = os.environ.get("KNEECOSIM_FMU_DIR")
     if env:
         return Path(env)
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]  # orchestration/master/ -> the checkout
     if (root / "pyproject.toml").exists():
         return root / "build" / "fmus"
     return Path.home() / ".cache" / "kneecosim" / "fmus"

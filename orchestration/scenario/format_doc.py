@@ -28,7 +28,10 @@ from kneecosim.orchestration.scenario.base import (
 from kneecosim.orchestration.scenario.metric_tables import KIND_KEYS, Criterion, Metric
 from kneecosim.orchestration.scenario.params_file import ParamsFile
 from kneecosim.orchestration.scenario.report_tables import (
+    Claim,
     Comparison,
+    FragilityScan,
+    Perturbation,
     ReportExperiment,
     ReportRun,
     ReportSpec,
@@ -164,6 +167,9 @@ SECTIONS: list[tuple[str, list[tuple[type[BaseModel], str]]]] = [
             (ReportRun, "[[report.runs]]"),
             (ReportExperiment, "[[report.experiments]]"),
             (Comparison, "[[report.comparisons]]"),
+            (Claim, "[[report.claims]]"),
+            (Perturbation, "falsified_by = {...}"),
+            (FragilityScan, "[[report.claims.fragility]]"),
         ],
     ),
     (

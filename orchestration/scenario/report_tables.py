@@ -108,13 +108,7 @@ class FragilityScan(FileModel):
 
 
 class Claim(FileModel):
-    """``[[report.claims]]``: what a figure or table of a paper claims, graded by our runs.
-
-    The verdict is ``reproduced`` when every one of ``checks`` holds (the paper's law),
-    ``reproduced_with_extension`` when they do not but every one of ``extension_checks`` does,
-    else ``not_reproduced``. A check is ``metric@case`` (the scenario's criterion on that metric
-    for that case; ``metric`` alone for a plain run) or a comparison's name.
-    """
+    """``[[report.claims]]``: what a figure or table of a paper claims, graded by our runs."""
 
     name: PlainName = Field(description="unique over all scenarios")
     experiment: PlainName = Field(description="the report experiment (section) showing it")
@@ -123,10 +117,21 @@ class Claim(FileModel):
     paper: str = Field(description="the paper's number, or its words where it gives none")
     tolerance: str = Field(description="how close ours must be, declared before the run")
     tolerance_source: str = Field(description="where the tolerance comes from (paper text)")
-    checks: list[str] = Field(min_length=1, description="metric@case or comparison names")
-    extension_checks: list[str] = Field(default_factory=list, description="the same, extensions")
-    falsified_by: Perturbation
-    fragility: list[FragilityScan] = Field(default_factory=list)
+    checks: list[str] = Field(
+        min_length=1,
+        description="what decides it by the paper's law: metric@case (the scenario's criterion "
+        "on that metric for that case; metric alone for a plain run) or a comparison's name; "
+        "all hold: reproduced",
+    )
+    extension_checks: list[str] = Field(
+        default_factory=list,
+        description="the same on labelled extension cases; all hold where checks do not: "
+        "reproduced_with_extension (else not_reproduced)",
+    )
+    falsified_by: Perturbation = Field(description="a physical change that turns the verdict")
+    fragility: list[FragilityScan] = Field(
+        default_factory=list, description="scans of the chosen values the verdict depends on"
+    )
 
 
 class ReportSpec(FileModel):
@@ -174,7 +179,10 @@ class ReportSpec(FileModel):
                 if run not in runs:
                     raise fail(f"report.comparisons[{i}].runs: no report run '{run}'")
         cases = {c.name for c in scenario.cases}
+        keys = {e.key for e in self.experiments}
         for i, claim in enumerate(self.claims):
+            if claim.experiment not in keys:
+                raise fail(f"report.claims[{i}] ({claim.name}): no experiment '{claim.experiment}'")
             for ref in claim.checks + claim.extension_checks:
                 metric, at, case = ref.partition("@")
                 if at and (metric not in criteria or case not in cases):
