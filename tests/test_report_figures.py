@@ -56,6 +56,8 @@ def overlaps(fig) -> list[str]:
             boxes.append((f"legend {i}", ax.get_legend().get_window_extent(r)))
         if ax.title.get_text():
             boxes.append((f"title {i}", ax.title.get_window_extent(r)))
+    for i, legend in enumerate(fig.legends):
+        boxes.append((f"figure legend {i}", legend.get_window_extent(r)))
     if fig._suptitle is not None:
         boxes.append(("figure title", fig._suptitle.get_window_extent(r)))
     found = []

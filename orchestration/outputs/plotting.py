@@ -15,8 +15,8 @@ from matplotlib.colors import to_hex  # noqa: E402
 Arrays = dict[str, np.ndarray]
 
 
-#: Panel ``legend`` values: beside the panel on the right (default), below it, or none. A legend
-#: never sits inside the axes, so it cannot cover a curve.
+#: Panel ``legend`` values: beside the panel on the right (default), below the figure, or none.
+#: A legend never sits inside the axes, so it cannot cover a curve.
 LEGEND_PLACES = ("right", "below", "none")
 
 
@@ -51,10 +51,11 @@ def _legend(ax: Any, place: str, earlier: list[set[tuple[str, str, str]]]) -> No
     earlier.append(entries)
     if place == "right":
         ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
-    else:
-        ax.legend(
-            fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, borderaxespad=0.0
-        )
+    elif place == "below" and ax.get_gridspec().get_geometry()[1] == 1:
+        # below the whole figure (under the time axis), never between two panels
+        ax.figure.legend(handles, labels, fontsize=8, loc="outside lower center", ncol=2)
+    else:  # small multiples: beside the panel, the column's width makes room for it
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
 
 
 def run_groups(laws: list[str | None], lines_per_run: int) -> list[list[int]]:
