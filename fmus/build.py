@@ -45,7 +45,7 @@ ADAPTERS: dict[str, str] = {
 #: Native C FMUs: name -> C source in fmus/native/; its interface is its ADAPTERS entry's Vars.
 NATIVE_SOURCES: dict[str, str] = {"KneeJointC": "knee_joint.c"}
 
-# The native twins of the other blocks (kneecosim.fmus.native_twins, issue 16).
+# The native twins of the other blocks (kneecosim.fmus.native_twins).
 ADAPTERS.update({n: ADAPTERS[t.python_fmu] for n, t in TWINS.items()})
 NATIVE_SOURCES.update({n: t.source for n, t in TWINS.items()})
 
@@ -81,6 +81,23 @@ def default_build_dir() -> Path:
 
 
 def adapter_class(name: str) -> type:
+    """The adapter class of a kneecosim FMU.
+
+    Parameters
+    ----------
+    name : str
+        An FMU name of :data:`ADAPTERS`, e.g. ``"KneeJoint"``.
+
+    Returns
+    -------
+    type
+        The :class:`~kneecosim.fmus.base.BlockAdapter` subclass.
+
+    Raises
+    ------
+    KeyError
+        For a name kneecosim does not build, listing the known ones.
+    """
     try:
         module_name, class_name = ADAPTERS[name].split(":")
     except KeyError:

@@ -1,4 +1,4 @@
-"""Controllers are fail-safe (issue 4 part 4): hypothesis drives the controller FMUs themselves.
+"""Controllers are fail-safe: hypothesis drives the controller FMUs themselves.
 
 Whatever the inputs (NaN, infinities, absurd angles, a reference jumping by 1e6), over
 sequences of steps, each bounded output stays finite and inside its physical bounds, and a
@@ -177,6 +177,7 @@ def controller(request: pytest.FixtureRequest):
     ctl.free()
 
 
+@pytest.mark.slow
 def test_controller_stays_in_bounds_whatever_its_inputs(controller: Controller) -> None:
     @settings(
         max_examples=EXAMPLES,
