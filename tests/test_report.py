@@ -226,6 +226,7 @@ def test_chromium_renders_every_image(report, tmp_path):
     assert rendered is not None and int(rendered.group(1)) == len(ONLY)
 
 
+@pytest.mark.slow
 def test_report_json_grades_claims_and_counts_only_them(report):
     """report.json's claims: every key a reader needs, a verdict of three, the falsifying
     perturbation's verdict, the fragility of the chosen values; the headline counts claims."""
