@@ -286,10 +286,12 @@ class SweepSpec(FileModel):
 
     @property
     def method(self) -> str:
+        """``[sweep] method``: ``"random"`` or a sensitivity design (``"sobol"``, ``"morris"``)."""
         return self.sweep.method
 
     @property
     def keep_results(self) -> bool:
+        """Whether each run keeps its results (``[sweep] results``; by default random sweeps)."""
         return self.method == "random" if self.sweep.results is None else self.sweep.results
 
     @property

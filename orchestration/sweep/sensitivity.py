@@ -213,6 +213,7 @@ def analyse(
 
 
 def write_sensitivity(path: Path, result: dict[str, Any]) -> None:
+    """Write ``sensitivity.json`` (the indices, their intervals) atomically: whole or not at all."""
     from kneecosim.orchestration.sweep.tasks import _write_atomic
 
     _write_atomic(path, json.dumps(result, indent=2, allow_nan=False) + "\n")
