@@ -1,13 +1,12 @@
-"""Knee muscle geometry against docs/physics.md §4a (and OpenSim itself when it is installed)."""
+"""Knee muscle geometry against docs/physics.md §4a (and OpenSim itself on the shipped gait2392)."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
+from opensim_model import OSIM, require_opensim
 
 from kneecosim.models.geometry import (
     HIP_STRAIGHT,
@@ -30,13 +29,6 @@ TABLE_R_MM = {
     "BL": (-26.1, -34.5, -31.3, -18.8),
     "BS": (-20.4, -32.1, -33.1, -23.6),
 }
-OSIM = (
-    Path(__file__).resolve().parents[2]
-    / "shared"
-    / "data"
-    / "opensim"
-    / ("gait2392_thelen2003muscle.osim")
-)
 
 
 def _table() -> np.ndarray:
@@ -94,23 +86,9 @@ def test_shapes() -> None:
 
 
 # ---------------------------------------------------------------- OpenSim refit (optional)
-def _opensim_skip_reason() -> str | None:
-    if importlib.util.find_spec("opensim") is None:
-        return "opensim not installed (optional extra: pip install opensim)"
-    try:
-        import opensim  # noqa: F401
-    except Exception as exc:  # noqa: BLE001 - a broken native install is a skip, not a failure
-        return f"opensim not importable: {exc}"
-    if not OSIM.exists():
-        return f"{OSIM} absent (../shared not mounted)"
-    return None
-
-
 @pytest.fixture(scope="module")
 def opensim_samples():
-    reason = _opensim_skip_reason()
-    if reason:
-        pytest.skip(reason)
+    require_opensim()
     from kneecosim.models.geometry_fit import sample_osim
 
     return sample_osim(OSIM, ANGLES_DEG)

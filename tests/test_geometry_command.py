@@ -2,19 +2,11 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
+from opensim_model import OSIM, require_opensim
 
 from kneecosim.cli import main
 
-OSIM = (
-    Path(__file__).resolve().parents[2]
-    / "shared"
-    / "data"
-    / "opensim"
-    / ("gait2392_thelen2003muscle.osim")
-)
 # docs/physics.md §4a (seated, hip flexed 90 deg): c0 and c1 of each muscle's quartic l_mt(phi).
 TABLE = {
     "RF": (0.334656, 0.0457067),
@@ -29,9 +21,7 @@ TABLE = {
 
 
 def test_refit_reproduces_the_models_table(tmp_path, capsys):
-    pytest.importorskip("opensim", reason="OpenSim is an optional dependency")
-    if not OSIM.exists():
-        pytest.skip("../shared/data/opensim is not present")
+    require_opensim()
     out = tmp_path / "table.md"
     assert main(["geometry", "--osim", str(OSIM), "--out", str(out)]) == 0
     rows = {

@@ -42,9 +42,9 @@ def test_python_floor_matches_the_code():
     assert "3.10" not in floor and "3.11" in floor  # tomllib is new in 3.11
 
 
-def test_extras_test_without_opensim_dev_with_ruff():
+def test_extras_test_with_opensim_dev_with_ruff():
     extras = PYPROJECT["project"]["optional-dependencies"]
-    assert "opensim" not in _names(extras["test"]) and "ruff" not in _names(extras["test"])
+    assert "kneecosim[opensim]" in extras["test"] and "ruff" not in _names(extras["test"])
     assert "opensim" in _names(extras["opensim"])
     dev = _names(extras["dev"])
     assert "ruff" in dev and any(r.startswith("kneecosim[test]") for r in extras["dev"])
