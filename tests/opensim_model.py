@@ -24,5 +24,6 @@ def require_opensim():
     except ImportError as exc:
         if opensim_wheel_exists():
             pytest.fail(f"opensim is in the test extra for this Python but not importable: {exc}")
-        pytest.skip(f"no OpenSim wheel for Python {platform.python_version()} on {platform.machine()}")
+        here = f"Python {platform.python_version()} on {platform.machine()}"
+        pytest.skip(f"no OpenSim wheel for {here}")
     return opensim
