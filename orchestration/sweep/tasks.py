@@ -3,6 +3,7 @@ complete), its row of runs.csv, and what makes a finished run reusable on resume
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import datetime as _dt
 import hashlib
@@ -56,6 +57,8 @@ class CaseTask:
     extra_metrics: list[Metric]
     has_criteria: bool
     isolation: str
+    keep_results: bool = True  # the run's results file (else summary.json only)
+    reuse: bool = True  # reset and reuse the worker's FMU instances between runs
 
 
 def _no_resolver(name: str) -> Path:
@@ -69,6 +72,7 @@ def _failed_row(task: CaseTask, reason: str) -> list[str]:
 
 def _execute(task: CaseTask, folder: Path) -> dict[str, Any]:
     """Run the case into ``folder`` in this process; return the summary (also written there)."""
+    from kneecosim.orchestration.master.instances import reusing_instances
     from kneecosim.orchestration.outputs.metrics import MetricError, compute_metrics
     from kneecosim.orchestration.outputs.recorder import write_summary
     from kneecosim.orchestration.runner import run_single
@@ -78,7 +82,9 @@ def _execute(task: CaseTask, folder: Path) -> dict[str, Any]:
     summary: dict[str, Any]
     metrics: dict[str, Any] = {}
     try:
-        summary, data = run_single(task.scenario, folder, _no_resolver)
+        where = folder if task.keep_results else None
+        with reusing_instances(keep=task.reuse) if task.reuse else contextlib.nullcontext():
+            summary, data = run_single(task.scenario, where, _no_resolver)
         if summary["status"] == "ok":
             metrics = dict(summary.get("metrics", {}))
             if task.extra_metrics:
@@ -173,15 +179,18 @@ def _child_main(argv: list[str]) -> int:
     os._exit(0)
 
 
-def fingerprint(base_text: str, scenario: Scenario, spec: SweepSpec) -> str:
-    """What makes a finished run reusable: the base file, its overrides, the sweep settings."""
-    content = {
+def fingerprint(base_text: str, scenario: Scenario, spec: SweepSpec, native: bool = False) -> str:
+    """What makes a finished run reusable: the base file, its overrides, the sweep settings
+    (and the native twins, when they run)."""
+    content: dict[str, Any] = {
         "base": hashlib.sha256(base_text.encode()).hexdigest(),
         "parameters": {c.name: c.parameters for c in scenario.components.values()},
         "stop_time": scenario.stop_time,
         "output_interval": scenario.output_interval,
         "metrics": [m.model_dump(exclude_none=True) for m in spec.metrics],
     }
+    if native:
+        content["native"] = sorted(Path(c.fmu).name for c in scenario.components.values())
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]
 
 

@@ -192,6 +192,7 @@ def render(
     build_time: float,
     fmus: list[str],
     load_at_start: tuple[float, ...],
+    sensitivity: list[dict[str, Any]] = (),
     claims: list[dict[str, Any]] | None = None,
 ) -> str:
     """The whole self-contained index.html."""
@@ -233,4 +234,5 @@ def render(
         fibre_table=fibre_length_report(),
         software=software_versions(),
         timing=timing,
+        sensitivity=list(sensitivity),
     )
