@@ -23,6 +23,7 @@ import numpy as np
 
 from kneecosim.app.options import (
     RunOptions,
+    claim_output_folder,
     find_scenario,
     load_any,
     make_output_folder,
@@ -31,7 +32,7 @@ from kneecosim.app.options import (
 )
 from kneecosim.app.resolve import fmu_resolver, known_fmus
 from kneecosim.errors import UsageError
-from kneecosim.orchestration.scenario.schema import Scenario, apply_overrides
+from kneecosim.orchestration.scenario.schema import Scenario
 
 ENDED_NORMALLY = ("ok", "terminated")
 
@@ -168,8 +169,8 @@ def run(
         A failed run is a Result too (``result.ok`` is False, ``result.summary["message"]``
         and ``["fmu_log"]`` say why); bad input raises.
     """
-    from kneecosim.orchestration.outputs.metrics import criteria_for_case
-    from kneecosim.orchestration.runner import run_scenario, run_single
+    from kneecosim.orchestration.outputs.run_folder import release_output_folder
+    from kneecosim.orchestration.runner import case_scenarios, run_scenario, run_single
 
     options = RunOptions(
         start_time=start_time,
@@ -187,18 +188,22 @@ def run(
     if out is not None:
         folder = Path(out)
         make_output_folder(folder)
-        summary = run_scenario(sc, folder, resolve, overrides, progress=progress, stepping=stepping)
+        claim_output_folder(folder)  # the same lock as the command line's
+        try:
+            summary = run_scenario(
+                sc, folder, resolve, overrides, progress=progress, stepping=stepping
+            )
+        finally:
+            release_output_folder(folder)
         return _read_back(sc, summary, folder)
+    planned = case_scenarios(sc, overrides)  # as run_scenario: the case's set, then ``set``
     if not sc.cases:
-        sc = apply_overrides(sc, overrides)
+        sc = planned[None]
         summary, data = run_single(sc, None, resolve, progress=progress, stepping=stepping)
         return Result(sc, summary, data)
     cases: dict[str, Result] = {}
-    for case in sc.cases:  # as run_scenario: the case's set, then ``set``
-        one = apply_overrides(sc, case.set, where=f"case '{case.name}'")
-        one = apply_overrides(one, overrides).renamed(f"{sc.name}/{case.name}")
-        # the case's own criteria, as run_scenario chooses them (``cases = [...]`` in a criterion)
-        one = one.model_copy(update={"criteria": criteria_for_case(one.criteria, case.name)})
+    for case in sc.cases:
+        one = planned[case.name]
         summary, data = run_single(one, None, resolve, progress=progress, stepping=stepping)
         summary.update(case=case.name, label=case.display)
         if case.law is not None:

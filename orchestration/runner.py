@@ -14,6 +14,7 @@ from kneecosim.orchestration.guard.limits import plan_recording
 from kneecosim.orchestration.master.loading import FmuResolver
 from kneecosim.orchestration.master.outcome import RunResult
 from kneecosim.orchestration.master.system import System
+from kneecosim.orchestration.master.wiring import check_without_instantiating
 from kneecosim.orchestration.outputs.formats import describe_columns, write_outputs
 from kneecosim.orchestration.outputs.metrics import (
     MetricError,
@@ -22,6 +23,7 @@ from kneecosim.orchestration.outputs.metrics import (
     evaluate_criteria,
 )
 from kneecosim.orchestration.outputs.recorder import Recorder, write_summary
+from kneecosim.orchestration.outputs.run_folder import prepare_output_folder, seal_output_folder
 from kneecosim.orchestration.scenario.schema import (
     Scenario,
     ScenarioError,
@@ -225,8 +227,54 @@ def run_scenario(
     ``stepping`` as for :func:`run_single`."""
     overrides = overrides or {}
     wall0 = time.perf_counter()
+    planned = case_scenarios(scenario, overrides)
+    for sc in planned.values():  # every case's input checked before anything is written
+        wiring = check_without_instantiating(sc, resolve_fmu)
+        check_recorded(sc, [f"{c}.{v}" for c, v in wiring.record])
+    prepare_output_folder(out_dir, [c.name for c in scenario.cases])
+    try:
+        return _run_planned(
+            scenario,
+            planned,
+            out_dir,
+            resolve_fmu,
+            wall0,
+            (progress, abandon_hung_steps, output_format, stepping),
+            figure,
+            figure_formats,
+        )
+    finally:
+        seal_output_folder(out_dir)
+
+
+def case_scenarios(scenario: Scenario, overrides: dict[str, Any]) -> dict[str | None, Scenario]:
+    """What each run of ``scenario`` runs: case name -> the case's scenario (its ``set``, then
+    ``overrides``; its own criteria); ``{None: ...}`` for a scenario without cases."""
     if not scenario.cases:
-        sc = apply_overrides(scenario, overrides)
+        return {None: apply_overrides(scenario, overrides)}
+    planned: dict[str | None, Scenario] = {}
+    for case in scenario.cases:
+        sc = apply_overrides(scenario, case.set, where=f"case '{case.name}'")
+        sc = apply_overrides(sc, overrides).renamed(f"{scenario.name}/{case.name}")
+        planned[case.name] = sc.model_copy(
+            update={"criteria": criteria_for_case(sc.criteria, case.name)}
+        )
+    return planned
+
+
+def _run_planned(
+    scenario: Scenario,
+    planned: dict[str | None, Scenario],
+    out_dir: Path,
+    resolve_fmu: FmuResolver,
+    wall0: float,
+    options: tuple[bool, bool, str, str],
+    figure: bool,
+    figure_formats: tuple[str, ...],
+) -> dict[str, Any]:
+    progress, abandon_hung_steps, output_format, stepping = options
+    if not scenario.cases:
+        sc = planned[None]
         summary, data = run_single(
             sc, out_dir, resolve_fmu, progress, abandon_hung_steps, output_format, stepping
         )
@@ -235,9 +283,7 @@ def run_scenario(
     else:
         runs, cases = [], []
         for case in scenario.cases:
-            sc = apply_overrides(scenario, case.set, where=f"case '{case.name}'")
-            sc = apply_overrides(sc, overrides).renamed(f"{scenario.name}/{case.name}")
-            sc = sc.model_copy(update={"criteria": criteria_for_case(sc.criteria, case.name)})
+            sc = planned[case.name]
             case_summary, data = run_single(
                 sc,
                 out_dir / case.name,

@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -291,11 +292,13 @@ def load_params_file(path: Path, scenario: Scenario) -> dict[str, Any]:
 
 def make_output_folder(out: Path) -> None:
     """Create the output folder now, so that a bad --out fails before the run, not after."""
+    import tempfile
+
     try:
         out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".kneecosim-write-test"
-        probe.write_text("")
-        probe.unlink()
+        fd, probe = tempfile.mkstemp(prefix=".kneecosim-write-test-", dir=out)  # O_EXCL: new
+        os.close(fd)
+        os.unlink(probe)
     except OSError as exc:
         reason = exc.strerror or str(exc)
         where = f" ({exc.filename})" if exc.filename and str(exc.filename) != str(out) else ""
@@ -303,18 +306,12 @@ def make_output_folder(out: Path) -> None:
 
 
 def claim_output_folder(out: Path) -> None:
-    """Lock ``out`` for this run (a second run into it: exit 2) and remove what an earlier run
-    left there, so that none of it passes for this run's outputs."""
-    from kneecosim.orchestration.outputs.run_folder import (
-        FolderInUse,
-        clear_previous_outputs,
-        lock_output_folder,
-    )
+    """Lock ``out`` for this run: a second run into it, or into a folder inside or around it,
+    is exit 2. (The run itself checks the folder and removes the previous run's files once its
+    input is checked: :func:`~kneecosim.orchestration.outputs.run_folder.prepare_output_folder`.)"""
+    from kneecosim.orchestration.outputs.run_folder import lock_output_folder
 
     try:
         lock_output_folder(out)
-        clear_previous_outputs(out)
-    except FolderInUse as exc:
-        raise UsageError(str(exc)) from None
     except OSError as exc:
         raise UsageError(f"--out {out}: cannot use the output folder: {exc.strerror}") from None

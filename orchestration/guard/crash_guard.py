@@ -332,7 +332,9 @@ def _whole_rows(path: Path, columns: list[str]) -> int:
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
+    from kneecosim.orchestration.outputs.run_folder import write_new_file
+
     try:
-        path.write_text(json.dumps(data, indent=2, default=str) + "\n")
+        write_new_file(path, json.dumps(data, indent=2, default=str) + "\n")
     except OSError as exc:
         print(f"kneecosim: warning: cannot write {path}: {exc.strerror}", file=sys.stderr)

@@ -46,16 +46,8 @@ def load_components(
     components: dict[str, Component] = {}
     try:
         for comp in sc.components.values():
-            path = _fmu_path(sc, comp.name, comp.fmu, resolve_fmu)
-            if path not in files:
-                try:
-                    files[path] = FmuFile(path)
-                except Exception as exc:  # noqa: BLE001 - fault boundary: any unreadable FMU
-                    reason = str(exc).removeprefix(f"{path}: ")  # an ArchiveError names it
-                    raise ScenarioError(
-                        f"{sc.where}: component '{comp.name}': cannot read FMU {path}: {reason}"
-                    ) from None
-            fmu = files[path]
+            path = fmu_path(sc, comp.name, comp.fmu, resolve_fmu)
+            fmu = read_fmu(sc, comp.name, path, files)
             step = comp.step if comp.step is not None else sc.step
             multiple = max(1, round(step / sc.step))
             try:
@@ -72,7 +64,21 @@ def load_components(
     return components
 
 
-def _fmu_path(sc: Scenario, name: str, reference: str, resolve_fmu: FmuResolver) -> Path:
+def read_fmu(sc: Scenario, name: str, path: Path, files: dict[Path, FmuFile]) -> FmuFile:
+    """Component ``name``'s FMU file read (once: ``files`` keeps it), or a one-line error."""
+    if path not in files:
+        try:
+            files[path] = FmuFile(path)
+        except Exception as exc:  # noqa: BLE001 - fault boundary: any unreadable FMU
+            reason = str(exc).removeprefix(f"{path}: ")  # an ArchiveError names it
+            raise ScenarioError(
+                f"{sc.where}: component '{name}': cannot read FMU {path}: {reason}"
+            ) from None
+    return files[path]
+
+
+def fmu_path(sc: Scenario, name: str, reference: str, resolve_fmu: FmuResolver) -> Path:
+    """The FMU file of component ``name`` (a path in the scenario, or a name resolved)."""
     try:
         path = sc.resolve_fmu(reference) or resolve_fmu(reference)
     except ScenarioError as exc:

@@ -210,3 +210,16 @@ def check_wiring(sc: Scenario, comps: dict[str, Component]) -> Wiring:
         tuple(unconnected),
         tuple(c.name for c in order),
     )
+
+
+def check_without_instantiating(sc: Scenario, resolve_fmu: Any) -> Wiring:
+    """Every check of :func:`check_wiring` made from the FMUs' model descriptions alone (no
+    instance made, nothing extracted): what a run checks before it writes anything."""
+    from kneecosim.orchestration.master.loading import fmu_path, read_fmu
+
+    comps: dict[str, Component] = {}
+    files: dict[Any, Any] = {}
+    for comp in sc.components.values():
+        fmu = read_fmu(sc, comp.name, fmu_path(sc, comp.name, comp.fmu, resolve_fmu), files)
+        comps[comp.name] = Component(comp.name, fmu, None, 1)  # type: ignore[arg-type]
+    return check_wiring(sc, comps)

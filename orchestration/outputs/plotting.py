@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 from typing import Any
@@ -114,9 +115,12 @@ def save_figure(fig: Any, path: Path, extra_formats: tuple[str, ...] = (), dpi: 
     """
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
-        fig.savefig(path, dpi=dpi, bbox_inches="tight")
-        for fmt in extra_formats:
-            fig.savefig(path.with_suffix(f".{fmt}"), bbox_inches="tight")
+        for target, options in [(path, {"dpi": dpi})] + [
+            (path.with_suffix(f".{fmt}"), {}) for fmt in extra_formats
+        ]:  # each to a new file renamed over the target: never written through a link
+            tmp = target.with_name(f".{target.stem}.{os.getpid()}.tmp{target.suffix}")
+            fig.savefig(tmp, bbox_inches="tight", **options)
+            os.replace(tmp, target)
     finally:
         plt.close(fig)
     return path

@@ -45,7 +45,9 @@ class Recorder:
         self._text = False
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
-            self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+            # never through a link (run_folder refuses one before the run; this closes the race)
+            nofollow = getattr(os, "O_NOFOLLOW", 0)
+            self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | nofollow, 0o666)
             self._write((",".join(self.names) + "\n").encode())
 
     def _write(self, data: bytes) -> None:
@@ -184,8 +186,10 @@ def write_summary(path: Path, summary: dict[str, Any]) -> None:
     (the run's exit status says what happened)."""
     text = json.dumps(_clean(summary), indent=2, default=str) + "\n"
     try:
+        from kneecosim.orchestration.outputs.run_folder import write_new_file
+
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text)
+        write_new_file(path, text)  # whole or not at all, and never through a link
     except OSError as exc:
         import sys
 

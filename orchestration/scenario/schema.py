@@ -278,12 +278,22 @@ def _check_names(sc: Scenario) -> None:
     for ev in sc.events:
         for key in ev.values:
             _instance(sc, key, f"events: the event at t={ev.time} s sets")
+    from kneecosim.orchestration.outputs.run_folder import portable_name_problem
+
     names = [c.name for c in sc.cases]
     for i, case in enumerate(sc.cases):
         if names.index(case.name) != i:
             raise fail(f"cases[{i}].name: case '{case.name}' is declared twice")
+        problem = portable_name_problem(case.name, names[:i])
+        if problem:
+            raise fail(f"cases[{i}].name: '{case.name}' {problem}: it names the case's folder")
         for key in case.set:
             _instance(sc, key, f"cases[{i}].set")
+    for i, crit in enumerate(sc.criteria):
+        unknown = [n for n in crit.cases or [] if n not in names]
+        if unknown:
+            known = ", ".join(names) if names else "the scenario has no [[cases]]"
+            raise fail(f"criteria[{i}].cases: no case {', '.join(map(repr, unknown))} ({known})")
     if sc.record is not None:
         for i, ref in enumerate(sc.record):
             _instance(sc, ref, f"record[{i}]")

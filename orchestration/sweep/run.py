@@ -71,6 +71,7 @@ from pathlib import Path
 from typing import Any
 
 from kneecosim.orchestration.outputs.metrics import criteria_for_case
+from kneecosim.orchestration.outputs.run_folder import lock_output_folder, release_output_folder
 from kneecosim.orchestration.scenario.schema import (
     Scenario,
     ScenarioError,
@@ -243,6 +244,28 @@ def run_sweep(
         raise ScenarioError(
             f"--out {out}: cannot write the output folder: {exc.strerror or exc}"
         ) from None
+    lock_output_folder(out)  # one sweep or run at a time in this tree
+    try:
+        return _run_locked(
+            spec, base, selected, criteria, has_criteria, out, resolve_fmu,
+            (scheduler, workers, progress, figure),
+        )  # fmt: skip
+    finally:
+        release_output_folder(out)
+
+
+def _run_locked(
+    spec: SweepSpec,
+    base: Scenario,
+    selected: list[Case | None],
+    criteria: list[Any],
+    has_criteria: bool,
+    out: Path,
+    resolve_fmu: Callable[[str], Path],
+    options: tuple[str | None, int | None, bool, bool],
+) -> SweepReport:
+    scheduler, workers, progress, figure = options
+    runs_dir = out / "runs"
     for stale in runs_dir.glob(".*.tmp-*"):  # left by an interrupted sweep
         shutil.rmtree(stale, ignore_errors=True)
 

@@ -22,7 +22,7 @@ __all__ = ["register", "run_report"]
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from kneecosim.app.options import make_output_folder
+    from kneecosim.app.options import claim_output_folder, make_output_folder
     from kneecosim.errors import UsageError
     from kneecosim.resources import scenarios_dir
     from kneecosim.tools.report.registry import load_registry
@@ -35,6 +35,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
         raise UsageError(f"--only: {exc}") from None
     out = Path(args.out)
     make_output_folder(out)
+    claim_output_folder(out)  # one report (or run) at a time in this tree
 
     def log(text: str) -> None:
         if not args.quiet:
