@@ -225,6 +225,7 @@ def prepare_output_folder(out: Path, case_names: Sequence[str] = ()) -> list[str
     """Check ``out`` for the run (cases ``case_names``), then remove the previous run's files;
     return what was removed. :class:`UnsafeFolder` (nothing changed) for a link or a file of
     someone else's where the run writes."""
+    out.mkdir(parents=True, exist_ok=True)
     old = _read_manifest(out)
     files, folders = _planned(case_names)
     for name in [LOCK_NAME, MANIFEST_NAME, *folders]:
