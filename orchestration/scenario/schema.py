@@ -223,6 +223,13 @@ def _check_times(sc: Scenario) -> None:
     start, stop, step = sim.start_time, sim.stop_time, sim.step
     if stop <= start:
         raise fail(f"simulation.stop_time ({stop}) must be after start_time ({start})")
+    spacing = math.ulp(max(abs(start), abs(stop)))
+    if spacing > 1e-6 * step:
+        raise fail(
+            f"simulation: time stamps near {max(abs(start), abs(stop)):.6g} s are {spacing:.3g} s "
+            f"apart as floating-point numbers, too coarse for the step {step} s (the times of "
+            "the rows would repeat); start the run nearer to 0"
+        )
     duration = stop - start
     if steps_in(duration, step) is None:
         raise fail(
@@ -249,9 +256,33 @@ def _check_times(sc: Scenario) -> None:
                 f"components.{name}.step {comp.step} s does not divide the run "
                 f"({duration:.12g} s): its last step would overshoot the stop time"
             )
+    set_at: dict[tuple[float, str], int] = {}
     for ev in sc.events:
-        if not start <= ev.time <= stop:
-            raise fail(f"events: the event at t={ev.time} s is outside the run [{start}, {stop}] s")
+        if not start <= ev.time < stop:
+            raise fail(
+                f"events: the event at t={ev.time} s is outside the run [{start}, {stop}) s "
+                "(an event at the stop time would never act)"
+            )
+        for key in ev.values:
+            comp = sc.components.get(key.split(".", 1)[0])
+            h = comp.step if comp is not None and comp.step is not None else step
+            if ev.time > start and steps_in(ev.time - start, h) is None:
+                raise fail(
+                    f"events: the event at t={ev.time} s setting {key} is not on its instance's "
+                    f"step grid (start_time {start} s + a whole number of steps of {h} s); the "
+                    "master would apply it only at the next communication point"
+                )
+            at = (round((ev.time - start) / step), key)
+            if at in set_at:
+                raise fail(f"events: two events at t={ev.time} s set {key}; only one value can act")
+            set_at[at] = 1
+    for i, m in enumerate(sc.metrics):
+        if (m.start is not None and m.start > stop) or (m.end is not None and m.end < start):
+            raise fail(
+                f"metrics[{i}] ({m.name}): its window [{start if m.start is None else m.start}, "
+                f"{stop if m.end is None else m.end}] s holds no sample of the run "
+                f"[{start}, {stop}] s"
+            )
 
 
 def _instance(sc: Scenario, ref: str, what: str) -> None:
