@@ -32,6 +32,7 @@ from kneecosim.app.options import (
 )
 from kneecosim.app.resolve import fmu_resolver, known_fmus
 from kneecosim.errors import UsageError
+from kneecosim.orchestration.guard import crash_guard
 from kneecosim.orchestration.scenario.schema import Scenario
 
 ENDED_NORMALLY = ("ok", "terminated")
@@ -112,9 +113,44 @@ class Result:
         return fig
 
 
+_NUMBERS = ("stop_time", "start_time", "step_size", "output_interval")
+_MAPPINGS = ("set", "fmus", "steps")
+
+
+def _check_arguments(**given: Any) -> None:
+    """The documented types of :func:`run`'s arguments, or a one-line :class:`UsageError`."""
+    for name, value in given.items():
+        if value is None:
+            continue
+        if name in _NUMBERS and (isinstance(value, bool) or not isinstance(value, int | float)):
+            raise UsageError(f"{name}: expected a number of seconds, got {value!r}")
+        if name in _MAPPINGS and not (
+            isinstance(value, Mapping) and all(isinstance(k, str) for k in value)
+        ):
+            raise UsageError(f'{name}: expected a mapping {{"name": value}}, got {value!r}')
+        if name == "output_variables" and (
+            isinstance(value, str)
+            or not isinstance(value, Sequence)
+            or not all(isinstance(v, str) for v in value)
+        ):
+            raise UsageError(
+                f'output_variables: expected a list of "instance.variable" names, got {value!r}'
+            )
+        if name in ("progress", "isolate") and not isinstance(value, bool):
+            raise UsageError(f"{name}: expected True or False, got {value!r}")
+        if name == "algorithm" and not isinstance(value, str):
+            raise UsageError(f"algorithm: expected a name, got {value!r}")
+    if given.get("stepping") not in ("auto", "python", "compiled"):
+        raise UsageError(
+            f"stepping: expected 'auto', 'python' or 'compiled', got {given.get('stepping')!r}"
+        )
+
+
 def _scenario(scenario: str | Path | Scenario) -> Scenario:
     if isinstance(scenario, Scenario):
         return scenario  # frozen: every change below makes a new one
+    if not isinstance(scenario, str | Path):
+        raise UsageError(f"scenario: expected a name, a file or a Scenario, got {scenario!r}")
     return load_any(scenario)
 
 
@@ -134,6 +170,7 @@ def run(
     build_dir: str | Path | None = None,
     progress: bool = True,
     stepping: str = "auto",
+    isolate: bool = True,
 ) -> Result:
     """Run a scenario and return its :class:`Result`.
 
@@ -162,6 +199,12 @@ def run(
         (``kneecosim.orchestration.master.step_kernel``), else in the Python loop; ``"python"``: the
         Python loop (the reference); ``"compiled"``: the kernel (a failed run if it cannot).
         The summary's ``stepping`` says which ran, and why not the kernel.
+    isolate : bool
+        ``True`` (the default): the FMUs run in a supervised child process, as under
+        ``kneecosim run``, so an FMU that crashes or calls ``exit()`` gives a failed Result
+        (``summary["fault"] == "crash"``, the instance named) and this process goes on.
+        ``False``: in this process (a debugger sees the FMUs; a crash ends the caller).
+        ``KNEECOSIM_CRASH_GUARD=0`` and platforms without ``os.fork`` run in-process too.
 
     Returns
     -------
@@ -169,9 +212,20 @@ def run(
         A failed run is a Result too (``result.ok`` is False, ``result.summary["message"]``
         and ``["fmu_log"]`` say why); bad input raises.
     """
-    from kneecosim.orchestration.outputs.run_folder import release_output_folder
-    from kneecosim.orchestration.runner import case_scenarios, run_scenario, run_single
-
+    _check_arguments(
+        set=set,
+        stop_time=stop_time,
+        fmus=fmus,
+        start_time=start_time,
+        step_size=step_size,
+        steps=steps,
+        algorithm=algorithm,
+        output_interval=output_interval,
+        output_variables=output_variables,
+        progress=progress,
+        stepping=stepping,
+        isolate=isolate,
+    )
     options = RunOptions(
         start_time=start_time,
         stop_time=stop_time,
@@ -185,13 +239,68 @@ def run(
     sc = with_run_options(_scenario(scenario), options)
     overrides = dict(set or {})
     resolve = fmu_resolver(Path(build_dir) if build_dir is not None else None)
+    if isolate and crash_guard.enabled():
+        return _run_isolated(sc, overrides, resolve, out, progress, stepping)
+    return _run_here(sc, overrides, resolve, out, progress, stepping)
+
+
+def _run_isolated(
+    sc: Scenario,
+    overrides: dict[str, Any],
+    resolve: Any,
+    out: str | Path | None,
+    progress: bool,
+    stepping: str,
+) -> Result:
+    """:func:`_run_here` in a supervised child; without ``out`` into a temporary folder (read
+    back, then removed)."""
+    import json
+    import shutil
+    import tempfile
+
+    tmp = Path(tempfile.mkdtemp(prefix="kneecosim_api_"))
+    folder = Path(out) if out is not None else tmp / "run"
+    try:
+        try:
+            result = crash_guard.call_supervised(
+                lambda: _run_here(
+                    sc, overrides, resolve, folder, progress, stepping, figure=out is not None
+                )
+            )
+        except crash_guard.ChildEnded as ended:
+            try:
+                summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                summary = {"status": "failed", "fault": "crash", "message": str(ended)}
+            result = _read_back(sc, summary, folder)
+        if out is None:  # the folder was ours: gone with the call
+            result.out = None
+            for case in result.cases.values():
+                case.out = None
+        return result
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _run_here(
+    sc: Scenario,
+    overrides: dict[str, Any],
+    resolve: Any,
+    out: str | Path | None,
+    progress: bool,
+    stepping: str,
+    figure: bool = True,
+) -> Result:
+    from kneecosim.orchestration.outputs.run_folder import release_output_folder
+    from kneecosim.orchestration.runner import case_scenarios, run_scenario, run_single
+
     if out is not None:
         folder = Path(out)
         make_output_folder(folder)
         claim_output_folder(folder)  # the same lock as the command line's
         try:
             summary = run_scenario(
-                sc, folder, resolve, overrides, progress=progress, stepping=stepping
+                sc, folder, resolve, overrides, progress=progress, figure=figure, stepping=stepping
             )
         finally:
             release_output_folder(folder)
@@ -258,6 +367,8 @@ def build(
     """
     from kneecosim.fmus.build import build_all
 
+    if isinstance(names, str) or not (names is None or isinstance(names, Sequence)):
+        raise UsageError(f'names: expected a list of FMU names, e.g. ["KneeJoint"], got {names!r}')
     known = known_fmus()
     chosen = list(names) if names is not None else known
     unknown = [n for n in chosen if n not in known]

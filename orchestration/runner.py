@@ -153,6 +153,8 @@ def run_single(
     "auto" steps in the compiled kernel when every FMU is native (``step_kernel``), "python"
     forces the Python loop (the reference), "compiled" the kernel (an error if it cannot).
     """
+    # before the FMUs load: a crash while instantiating one names it, and leaves a summary
+    crash_guard.announce_run(scenario, out_dir, [], list(scenario.components), False)
     system = System(scenario, resolve_fmu, stepping=stepping)
     try:
         missing = system.unconnected_inputs

@@ -31,6 +31,28 @@ CRASHES = r"""
         if (c->fail_status == 7) exit(0);
         if (c->fail_status > 0) {"""
 
+#: An instance named boom_instantiate, boom_terminate or boom_free segfaults in that call.
+SEGFAULT = "{ volatile int *p = NULL; *p = 1; }"
+LIFE_CYCLE_CRASHES = [
+    (
+        "    Inst *c = calloc(1, sizeof(Inst));",
+        f'    if (strcmp(name, "boom_instantiate") == 0) {SEGFAULT}\n'
+        "    Inst *c = calloc(1, sizeof(Inst));",
+    ),
+    (
+        "fmi2Terminate(fmi2Component c) { return fmi2OK; }",
+        "fmi2Terminate(fmi2Component c) {\n"
+        f'    if (strcmp(((Inst *)c)->name, "boom_terminate") == 0) {SEGFAULT}\n'
+        "    return fmi2OK;\n}",
+    ),
+    (
+        "fmi2FreeInstance(fmi2Component c) { free(c); }",
+        "fmi2FreeInstance(fmi2Component c) {\n"
+        f'    if (strcmp(((Inst *)c)->name, "boom_free") == 0) {SEGFAULT}\n'
+        "    free(c);\n}",
+    ),
+]
+
 MODES = {"segfault": (5, "SIGSEGV"), "abort": (6, "SIGABRT"), "exit0": (7, "exit 0")}
 
 
@@ -46,6 +68,9 @@ def build_crash_fmu(work: Path) -> Path:
 
     work.mkdir(parents=True, exist_ok=True)
     source = NATIVE_SOURCE.replace("        if (c->fail_status > 0) {", CRASHES, 1)
+    for old, new in LIFE_CYCLE_CRASHES:
+        assert old in source
+        source = source.replace(old, new, 1)
     assert source != NATIVE_SOURCE
     (work / "rel_crash.c").write_text(source)
     lib = compile_shared([work / "rel_crash.c"], work / f"RelCrash{shared_library_suffix()}")

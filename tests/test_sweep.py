@@ -497,3 +497,23 @@ def test_sweep_cases_that_cannot_be_run_exit_2_before_any_run(
     with pytest.raises(ScenarioError, match=message):
         run_sweep(spec, tmp_path / "out2", workers=0)
     assert not (tmp_path / "out2" / "runs.csv").exists()
+
+
+def test_a_dask_sweep_leaves_nothing_in_the_temp_folder(tmp_path, knee_fmu):
+    import os
+    import subprocess
+    import sys
+
+    spec = write_sweep(tmp_path, knee_fmu, samples=1)
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    proc = subprocess.run(
+        [sys.executable, "-m", "kneecosim.cli", "sweep", str(spec), "--out", str(tmp_path / "o")]
+        + ["--workers", "1"],
+        env={**os.environ, "TMPDIR": str(tmp)},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert sorted(p.name for p in tmp.iterdir()) == []

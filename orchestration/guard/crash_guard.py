@@ -47,6 +47,29 @@ _PHASES = {
     IN_EVENT: "while an event set a variable",
     IN_LOADING: "while loading the FMUs",
 }
+#: STEP_CELL[1] = -(PHASE_CALL * k + i) while instance i is in FMI call k (below).
+PHASE_CALL = 1_000_000.0
+FMI_CALLS = {
+    1: "fmi2Instantiate (or loading its library)",
+    2: "fmi2Terminate",
+    3: "fmi2FreeInstance",
+}
+INSTANTIATING, TERMINATING, FREEING = 1, 2, 3
+
+
+def in_fmi_call(call: int, index: int) -> None:
+    """Say instance ``index`` (of the announced run's instances) is in FMI call ``call``."""
+    STEP_CELL[1] = -(PHASE_CALL * call + index)
+
+
+def _decode(where: float) -> tuple[int | None, str | None]:
+    """(instance index, FMI call) of a STEP_CELL phase code; (None, None) for another phase."""
+    if where > -PHASE_CALL:
+        return None, None
+    call, index = divmod(int(-where), int(PHASE_CALL))
+    return index, FMI_CALLS.get(call)
+
+
 #: Seconds a run gets to stop and write its summary after SIGINT / SIGTERM / SIGHUP before its
 #: process is killed (a step stuck in native code cannot see the request).
 STOP_GRACE = 30.0
@@ -119,7 +142,7 @@ def report_exit(code: int) -> None:
 
 
 # -- the parent ---------------------------------------------------------------------------------
-def supervise(command: Callable[[], int]) -> int:
+def supervise(command: Callable[[], int], report: bool = True) -> int:
     """Run ``command`` (which returns an exit status and reports its own errors) in a forked
     child; return its status, or 1 after writing what a crash left (see the module docstring)."""
     if not enabled():
@@ -136,24 +159,81 @@ def supervise(command: Callable[[], int]) -> int:
             relays[name] = os.pipe()
     for stream in (sys.stdout, sys.stderr):
         stream.flush()
+    parent = os.getpid()
     pid = os.fork()
     if pid == 0:  # the child: do the command, say how it ended
-        _child(command, tmp_root, shared, messages_r, messages_w, relays)
+        _child(command, tmp_root, shared, messages_r, messages_w, relays, parent)
     os.close(messages_w)
     for _, w in relays.values():
         os.close(w)
     try:
-        return _parent(pid, cell, messages_r, relays)
+        return _parent(pid, cell, messages_r, relays, report)
     finally:
         del cell
         shared.close()
         shutil.rmtree(tmp_root, ignore_errors=True)
 
 
-def _child(command, tmp_root, shared, messages_r, messages_w, relays) -> None:
+def _die_with(parent: int) -> None:
+    """Have the kernel kill this child when its parent dies (Linux ``PR_SET_PDEATHSIG``);
+    elsewhere the closed message pipe ends it at its next message."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:  # the parent died before the request took effect
+        os._exit(1)
+
+
+class ChildEnded(Exception):
+    """The supervised child ended without an outcome (a crash, ``exit()`` inside an FMU)."""
+
+
+def call_supervised(call: Callable[[], Any]) -> Any:
+    """``call()`` in a supervised child (see :func:`supervise`); its value, or the exception it
+    raised, comes back pickled. :class:`ChildEnded` when the child died first (a crash is
+    reported in the announced run's folder as for ``kneecosim run``). In-process when the
+    guard is off (``KNEECOSIM_CRASH_GUARD=0``, or no ``os.fork``)."""
+    import pickle
+
+    if not enabled():
+        return call()
+    box = Path(tempfile.mkdtemp(prefix="kneecosim_call_"))
+    outcome_file = box / "outcome.pickle"
+
+    def command() -> int:
+        try:
+            outcome: tuple[str, Any] = ("value", call())
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller as it was raised
+            outcome = ("raised", exc)
+        try:
+            data = pickle.dumps(outcome)
+        except Exception as exc:  # noqa: BLE001 - an outcome that cannot travel
+            data = pickle.dumps(("raised", RuntimeError(f"{type(exc).__name__}: {exc}")))
+        outcome_file.write_bytes(data)
+        return 0
+
+    try:
+        status = supervise(command, report=False)  # the caller reports (a failed Result)
+        try:
+            kind, value = pickle.loads(outcome_file.read_bytes())
+        except (OSError, EOFError, pickle.UnpicklingError):
+            raise ChildEnded(
+                f"the run's process ended (status {status}) before it finished"
+            ) from None
+        if kind == "raised":
+            raise value
+        return value
+    finally:
+        shutil.rmtree(box, ignore_errors=True)
+
+
+def _child(command, tmp_root, shared, messages_r, messages_w, relays, parent) -> None:
     global _channel, STEP_CELL
     code = 3
     try:
+        _die_with(parent)
         os.close(messages_r)
         _channel = messages_w
         STEP_CELL = (ctypes.c_double * 2).from_buffer(shared)
@@ -175,7 +255,7 @@ def _child(command, tmp_root, shared, messages_r, messages_w, relays) -> None:
         os._exit(code)
 
 
-def _parent(pid: int, cell: Any, messages_r: int, relays: dict) -> int:
+def _parent(pid: int, cell: Any, messages_r: int, relays: dict, report: bool = True) -> int:
     state: dict[str, Any] = {"run": None, "done": [], "exit": None, "stop_sent": None}
     previous = {}
 
@@ -224,7 +304,7 @@ def _parent(pid: int, cell: Any, messages_r: int, relays: dict) -> int:
         selector.close()
     if state["exit"] is not None:
         return int(state["exit"])
-    return _after_crash(status, cell, state, killed)
+    return _after_crash(status, cell, state, killed, report)
 
 
 def _messages(buffer: bytes, state: dict[str, Any]) -> bytes:
@@ -256,23 +336,31 @@ def _how_it_ended(status: int, killed: bool, stop: tuple[float, str] | None) -> 
     return f"exit {code}", f"the process ended with exit status {code} (exit() inside an FMU?)"
 
 
-def _after_crash(status: int, cell: Any, state: dict[str, Any], killed: bool) -> int:
+def _after_crash(
+    status: int, cell: Any, state: dict[str, Any], killed: bool, report: bool = True
+) -> int:
     cause, detail = _how_it_ended(status, killed, state["stop_sent"])
     run = state["run"]
     if run is None:  # before any run started, or between runs
-        print(f"kneecosim: error: {detail}, before results were written", file=sys.stderr)
+        if report:
+            print(f"kneecosim: error: {detail}, before results were written", file=sys.stderr)
         return 1
     t, where = float(cell[0]), float(cell[1])
     instances = run["instances"]
+    index, call = _decode(where)
+    if index is not None:
+        where = float(index)
     instance = instances[int(where)] if 0 <= where < len(instances) else None
     place = f"instance '{instance}'" if instance else _PHASES.get(where, "in the master")
     when = run["start_time"] if math.isnan(t) else t
     if instance:
-        message = f"instance '{instance}' at t={when:.6g} s: {detail} during its step"
+        during = f"in {call}" if call else "during its step"
+        message = f"instance '{instance}' at t={when:.6g} s: {detail} {during}"
     else:
         message = f"{detail} at t={when:.6g} s, {place}"
     out = Path(run["run"])
-    rows = _whole_rows(out / "results.csv", run["columns"]) if run.get("streamed", True) else 0
+    streamed = run.get("streamed", True) and run["columns"]
+    rows = _whole_rows(out / "results.csv", run["columns"]) if streamed else 0
     summary = {
         "scenario": run["scenario"],
         "file": run["file"],
@@ -310,7 +398,8 @@ def _after_crash(status: int, cell: Any, state: dict[str, Any], killed: bool) ->
                 "all_criteria_passed": False,
             },
         )
-    print(f"{run['scenario']}: failed ({message}); results in {out}", file=sys.stderr)
+    if report:
+        print(f"{run['scenario']}: failed ({message}); results in {out}", file=sys.stderr)
     return 1
 
 

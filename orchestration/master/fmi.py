@@ -10,6 +10,7 @@ from __future__ import annotations
 import ctypes
 import math
 import weakref
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -251,8 +252,9 @@ class Slave:
     def exit_initialization(self) -> None:
         self._guard("exitInitializationMode", self._slave.exitInitializationMode)
 
-    def free(self) -> None:
-        """Terminate and free the instance, as far as the FMI state machine allows.
+    def free(self, entering: Callable[[int], None] | None = None) -> None:
+        """Terminate and free the instance, as far as the FMI state machine allows
+        (``entering(call)`` is told each call first: 2 fmi2Terminate, 3 fmi2FreeInstance).
 
         After Error only fmi2FreeInstance is allowed; after Fatal no call at all (FMI 2.0
         section 2.1.3), so such an instance is left to the end of the process. (pythonfmu has
@@ -267,9 +269,13 @@ class Slave:
 
         try:
             if self.worst_status < FMI_ERROR:
+                if entering is not None:
+                    entering(2)
                 self._slave.terminate()
         except FMICallException:  # deliberate: freeing goes on whatever status the FMU gives
             pass
+        if entering is not None:
+            entering(3)
         self._slave.freeInstance()  # returns nothing: no status to check
 
     # -- values ----------------------------------------------------------------------------

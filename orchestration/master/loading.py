@@ -43,13 +43,16 @@ def load_components(
     components it gets back, so pass a dict it can clean up).
     """
     sc = scenario
+    from kneecosim.orchestration.guard import crash_guard
+
     components: dict[str, Component] = {}
     try:
-        for comp in sc.components.values():
+        for index, comp in enumerate(sc.components.values()):
             path = fmu_path(sc, comp.name, comp.fmu, resolve_fmu)
             fmu = read_fmu(sc, comp.name, path, files)
             step = comp.step if comp.step is not None else sc.step
             multiple = max(1, round(step / sc.step))
+            crash_guard.in_fmi_call(crash_guard.INSTANTIATING, index)  # named if it crashes
             try:
                 slave = Slave(fmu, comp.name)
             except Exception as exc:  # noqa: BLE001 - fault boundary: foreign code instantiates
@@ -57,6 +60,7 @@ def load_components(
                     f"{sc.where}: component '{comp.name}': cannot instantiate {path.name}: {exc}"
                 ) from None
             components[comp.name] = Component(comp.name, fmu, slave, multiple)
+        crash_guard.STEP_CELL[1] = crash_guard.IN_LOADING
     except BaseException:
         for done in components.values():
             done.slave.free()

@@ -286,7 +286,10 @@ class System:
 
     def free(self) -> None:
         """Terminate and free every instance and remove the extracted FMUs."""
-        for comp in self.components.values():
-            comp.slave.free()
+        from kneecosim.orchestration.guard import crash_guard
+
+        for index, comp in enumerate(self.components.values()):
+            comp.slave.free(lambda call, i=index: crash_guard.in_fmi_call(call, i))
+        crash_guard.STEP_CELL[1] = crash_guard.IN_MASTER
         for fmu in self._files.values():
             fmu.cleanup()

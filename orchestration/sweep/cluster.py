@@ -5,13 +5,14 @@ from __future__ import annotations
 import os
 import shutil
 import sys
+import tempfile
 import uuid
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from kneecosim.errors import UsageError
-from kneecosim.orchestration.sweep.tasks import CaseTask, _failed_row, run_case
+from kneecosim.orchestration.sweep.tasks import CaseTask, _failed_row, run_case, run_case_supervised
 
 
 def run_here(tasks: list[CaseTask], progress: bool, records: dict[str, dict[str, Any]]) -> bool:
@@ -21,7 +22,7 @@ def run_here(tasks: list[CaseTask], progress: bool, records: dict[str, dict[str,
 
     try:
         for task in tqdm(tasks, unit="run", desc="sweep", disable=not progress):
-            records[task.run_id] = run_case(task)
+            records[task.run_id] = run_case_supervised(task)
     except KeyboardInterrupt:
         return False
     return True
@@ -131,8 +132,11 @@ def dispatch(
     from dask.distributed import Client, LocalCluster, as_completed
     from tqdm import tqdm
 
+    from kneecosim.orchestration.master.fmu_file import remove_extracted
+
     runs_dir = Path(tasks[0].run_dir).parent
     cluster = None
+    scratch = ""
     quiet = _DaskLogToFile(runs_dir.parent / "dask.log")
     if scheduler:
         client = _connect(Client, scheduler, runs_dir)
@@ -147,13 +151,16 @@ def dispatch(
         # worker (killing it too); it and every run that shared the worker are retried below,
         # each in its own process.
         method = "fork" if sys.platform.startswith("linux") else "spawn"
-        settings = {
+        settings: dict[str, Any] = {
             "distributed.worker.multiprocessing-method": method,
             "distributed.scheduler.allowed-failures": 0,
         }
         quiet.start()
+        scratch = tempfile.mkdtemp(prefix="kneecosim_dask_")  # Dask's scratch space, removed
+        settings["temporary-directory"] = scratch
         with dask.config.set(settings):
             cluster = LocalCluster(
+                local_directory=scratch,
                 n_workers=n,
                 threads_per_worker=1,
                 processes=True,
@@ -203,9 +210,15 @@ def dispatch(
         client.cancel(futures)
         return False
     finally:
+        if cluster is not None:  # our workers: their extracted FMUs go with them
+            try:
+                client.run(remove_extracted)
+            except Exception:  # noqa: BLE001 - a worker already gone took its folders along
+                pass
         client.close()
         if cluster is not None:
             cluster.close()
+            shutil.rmtree(scratch, ignore_errors=True)
             for stale in runs_dir.glob(".*.tmp-*"):  # runs cut short when the workers ended
                 shutil.rmtree(stale, ignore_errors=True)
         quiet.stop()

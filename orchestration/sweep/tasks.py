@@ -162,6 +162,23 @@ def run_case(task: CaseTask) -> dict[str, Any]:
     return summary["sweep"]
 
 
+def run_case_supervised(task: CaseTask) -> dict[str, Any]:
+    """:func:`run_case` in a supervised child (``workers = 0`` runs in the caller's process):
+    an FMU that crashes fails this run (retried next time), not the sweep or its caller."""
+    from kneecosim.orchestration.guard import crash_guard
+
+    try:
+        return crash_guard.call_supervised(lambda: run_case(task))
+    except crash_guard.ChildEnded as ended:
+        return {
+            "run_id": task.run_id,
+            "fingerprint": task.fingerprint,
+            "row": _failed_row(task, f"the run's process died: {ended}"),
+            "worker": f"{os.uname().nodename}:{os.getpid()}",
+            "persisted": False,
+        }
+
+
 def _child_main(argv: list[str]) -> int:
     """One case in a fresh interpreter; its only output is the summary.json it writes."""
     task = pickle.loads(Path(argv[0]).read_bytes())

@@ -95,6 +95,7 @@ class ReportContext:
 
 def execute_run(spec: RunSpec, ctx: ReportContext, out: Path, figure: bool) -> RunResult:
     """One ``run_scenario`` call; a failure is recorded, never raised."""
+    from kneecosim.orchestration.guard import crash_guard
     from kneecosim.orchestration.runner import run_scenario
     from kneecosim.orchestration.scenario.schema import apply_overrides, load_scenario
 
@@ -105,8 +106,16 @@ def execute_run(spec: RunSpec, ctx: ReportContext, out: Path, figure: bool) -> R
         chosen = [c for c in scenario.cases if c.name in spec.cases]
         scenario = scenario.model_copy(update={"cases": chosen})
     error = None
-    try:
-        summary = run_scenario(scenario, folder, ctx.resolve, dict(spec.overrides), figure=figure)
+    try:  # in a supervised child: an FMU that crashes fails this run, not the report
+        summary = crash_guard.call_supervised(
+            lambda: run_scenario(scenario, folder, ctx.resolve, dict(spec.overrides), figure=figure)
+        )
+    except crash_guard.ChildEnded:
+        try:
+            summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            summary = {"status": "failed", "message": "the run's process crashed"}
+        error = str(summary.get("message"))
     except Exception as exc:  # noqa: BLE001 - shown as FAIL in the report
         error = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
         summary = {"status": "failed", "message": error}
