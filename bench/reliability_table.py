@@ -173,10 +173,58 @@ def issue13_rows(work: Path) -> list[str]:
     return rows
 
 
+OUTSIDE_HEADING = "## Reliability from outside, second round"
+OUTSIDE_NOTES = """
+- `--out` is kneecosim's own: a link where a run writes is refused before anything is written,
+  and the run's files are written without following links (O_NOFOLLOW, new files renamed into
+  place). `.kneecosim-manifest.json` lists each run's files; a rerun removes only those, and
+  only as that run left them. The lock covers folders inside and around `--out` and is taken by
+  `kneecosim run`, `report`, `sweep` and `kneecosim.run(out=...)`.
+- `kneecosim.run` steps the FMUs in a supervised child by default (`isolate=False`: in this
+  process); `kneecosim report` and sweeps with `--workers 0` do too. The child is killed when
+  its parent dies (PR_SET_PDEATHSIG).
+"""
+
+
+def outside_rows(work: Path) -> list[str]:
+    from reliability_outside import cases as outside_cases
+
+    fmus = issue13_fmus(work / "fmus_outside")
+    rows = ["| # | class | case | exit | what kneecosim says |", "|---|---|---|---|---|"]
+    for i, case in enumerate(outside_cases(), 1):
+        folder = work / f"out_{i:02d}"
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "d.csv").write_text("time,phi\n0,0\n")
+        try:
+            code, line = case.run(folder, fmus)
+        except Exception as exc:  # noqa: BLE001 - the table shows what went wrong
+            code, line = -1, f"**CASE FAILED** {type(exc).__name__}: {exc}"
+        line = line.replace(str(folder), "<dir>").replace(str(work / "fmus_outside"), "<fmus>")
+        line = line.replace(str(ROOT), "<repo>")
+        if len(line) > 400:
+            line = line[:300] + " ... " + line[-90:]
+        rows.append(
+            f"| {i} | {_cell(case.issue_class)} | {_cell(case.what)} | {code} | `{_cell(line)}` |"
+        )
+    return rows
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "reliability.md")
+    parser.add_argument(
+        "--second-round-only",
+        action="store_true",
+        help="rerun only the second round's cases and replace that section of --out",
+    )
     args = parser.parse_args()
+    if args.second_round_only:
+        with tempfile.TemporaryDirectory(prefix="kneecosim_reliability_") as tmp:
+            section = "\n".join([OUTSIDE_HEADING, "", *outside_rows(Path(tmp)), OUTSIDE_NOTES])
+        old = args.out.read_text().split(OUTSIDE_HEADING)[0].rstrip("\n") + "\n\n"
+        args.out.write_text(old + section)
+        print(args.out)
+        return 0
     with tempfile.TemporaryDirectory(prefix="kneecosim_reliability_") as tmp:
         work = Path(tmp)
         fmus = build_test_fmus(work / "fmus")
@@ -195,6 +243,10 @@ def main() -> int:
                 "",
                 *issue13_rows(work),
                 ISSUE13_NOTES,
+                OUTSIDE_HEADING,
+                "",
+                *outside_rows(work),
+                OUTSIDE_NOTES,
             ]
         )
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -21,7 +21,7 @@ from kneecosim.app.commands import (
     register_run,
     register_sweep,
 )
-from kneecosim.errors import EXIT_USAGE, reported
+from kneecosim.errors import EXIT_USAGE, GuardedStdout, reported
 
 #: Modules that add sub-commands with ``register(subparsers)``.
 COMMAND_MODULES: list[str] = [
@@ -68,9 +68,15 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     argv = [a for a in argv if a != "--debug"]  # accepted anywhere on the line
+    if sys.stdout is None:  # started with stdout closed (>&-): nowhere to say what happened
+        print("kneecosim: error: standard output is closed; give it a file or /dev/null",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_USAGE
+    if not isinstance(sys.stdout, GuardedStdout):
+        sys.stdout = GuardedStdout(sys.stdout)
     previous = {}
     if threading.current_thread() is threading.main_thread():
-        for name in ("SIGTERM", "SIGHUP"):  # handled as Ctrl-C is (issue 13 item 5)
+        for name in ("SIGTERM", "SIGHUP"):  # handled as Ctrl-C is
             if hasattr(signal, name):
                 sig = getattr(signal, name)
                 previous[sig] = signal.signal(sig, _stop_as_interrupt)

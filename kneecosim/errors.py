@@ -12,9 +12,11 @@ without importing the app layer above it. The command line maps:
 
 from __future__ import annotations
 
+import os
 import sys
 import traceback
 from collections.abc import Callable
+from typing import Any
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
 
@@ -39,6 +41,53 @@ def one_line(text: object) -> str:
     return line
 
 
+class GuardedStdout:
+    """Standard output that cannot fail a finished command: a write error (``/dev/full``, a
+    closed pipe) is kept, the rest of the output is dropped (fd 1 goes to /dev/null), and
+    :func:`reported` turns it into one line on stderr and exit status 1."""
+
+    def __init__(self, stream: Any) -> None:
+        self._stream = stream
+        self.failure: OSError | None = None
+
+    def _failed(self, exc: OSError) -> None:
+        if self.failure is None:  # without its traceback, which holds the writer's frames
+            self.failure = OSError(exc.errno, exc.strerror)
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, 1)  # what the stream still buffers goes nowhere, without error
+            os.close(devnull)
+        except OSError:
+            pass
+
+    def write(self, text: str) -> int:
+        if self.failure is None:
+            try:
+                return self._stream.write(text)
+            except OSError as exc:
+                self._failed(exc)
+        return len(text)
+
+    def flush(self) -> None:
+        if self.failure is None:
+            try:
+                self._stream.flush()
+            except OSError as exc:
+                self._failed(exc)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
+def stdout_failure() -> OSError | None:
+    """The write error of a :class:`GuardedStdout` in ``sys.stdout``, if any."""
+    try:
+        sys.stdout.flush()
+    except OSError:
+        pass
+    return getattr(sys.stdout, "failure", None)
+
+
 def reported(command: Callable[[], int], debug: bool) -> int:
     """``command()``'s exit status; its exceptions as one-line messages and exit statuses.
 
@@ -50,7 +99,13 @@ def reported(command: Callable[[], int], debug: bool) -> int:
     )
 
     try:
-        return command()
+        code = command()
+        failure = stdout_failure()
+        if failure is not None:
+            reason = failure.strerror or str(failure)
+            print(f"kneecosim: error: cannot write to standard output: {reason}", file=sys.stderr)
+            return code or EXIT_FAILED
+        return code
     except (ScenarioError, UsageError) as exc:
         print(f"kneecosim: error: {one_line(exc)}", file=sys.stderr)
         if debug:

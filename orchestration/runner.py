@@ -9,6 +9,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from kneecosim.orchestration.guard import crash_guard
 from kneecosim.orchestration.guard.limits import plan_recording
 from kneecosim.orchestration.master.loading import FmuResolver
@@ -286,15 +288,21 @@ def _run_planned(
         runs, cases = [], []
         for case in scenario.cases:
             sc = planned[case.name]
-            case_summary, data = run_single(
-                sc,
-                out_dir / case.name,
-                resolve_fmu,
-                progress,
-                abandon_hung_steps,
-                output_format,
-                stepping,
-            )
+            try:
+                case_summary, data = run_single(
+                    sc,
+                    out_dir / case.name,
+                    resolve_fmu,
+                    progress,
+                    abandon_hung_steps,
+                    output_format,
+                    stepping,
+                )
+            except OSError as exc:  # --out became unwritable between cases: a failed run
+                reason = f"cannot write into {out_dir / case.name}: {exc.strerror or exc}"
+                case_summary = {"scenario": sc.name, "status": "failed", "message": reason}
+                case_summary["fault"] = "write"
+                data = {"time": np.zeros(0)}
             case_summary["case"] = case.name
             case_summary["label"] = case.display
             if case.law is not None:
@@ -324,7 +332,13 @@ def _run_planned(
 
         layout = scenario.plot.layout()
         if summary["status"] in ENDED_NORMALLY:  # the results are written: a failure is a bug
-            summary["figure"] = str(plot_runs(layout, runs, out_dir / "figure.png", figure_formats))
+            try:
+                png = plot_runs(layout, runs, out_dir / "figure.png", figure_formats)
+                summary["figure"] = str(png)
+            except OSError as exc:  # a full disk: the run's outputs are not whole
+                reason = f"cannot write the figure in {out_dir}: {exc.strerror or exc}"
+                warn(reason)
+                summary.update(status="failed", message=reason, fault="write")
         else:
             try:
                 png = plot_runs(layout, runs, out_dir / "figure.png", figure_formats)

@@ -267,9 +267,33 @@ def _cmd_export(args: argparse.Namespace) -> int:
     scenario = apply_native(scenario, args.native)
     scenario = apply_overrides(scenario, parse_overrides(args.set or []))
     out = Path(args.out) if args.out else Path(args.scenario).with_suffix(".ssp")
+    _check_ssp_target(out, Path(args.scenario))
     export_ssp(scenario, out, fmu_resolver(args.build_dir, fmi_version=args.fmi))
     print(out)
     return EXIT_OK
+
+
+def _check_ssp_target(out: Path, source: Path) -> None:
+    """export-ssp replaces only a package it wrote before: never its input, a link, or a file
+    of someone else's (exit 2)."""
+    import zipfile
+
+    if out.is_symlink():
+        raise UsageError(f"--out {out}: is a symbolic link; give the package's own path")
+    if not out.exists():
+        return
+    if source.exists() and out.resolve() == source.resolve():
+        raise UsageError(f"--out {out}: is the scenario being exported; choose another --out")
+    try:
+        with zipfile.ZipFile(out) as package:
+            ssd = package.read("SystemStructure.ssd")[:4096].decode("utf-8", "replace")
+    except (OSError, KeyError, zipfile.BadZipFile, ValueError):
+        ssd = ""
+    if 'generationTool="kneecosim' not in ssd:
+        raise UsageError(
+            f"--out {out}: exists and is not an SSP package kneecosim wrote; move it away or "
+            "choose another --out"
+        )
 
 
 def register_export_ssp(sub: Any) -> None:

@@ -34,9 +34,18 @@ def _resolve(fmu: str | None, build_dir: Path | None) -> Path:
         return build_fmu("KneeJoint", build_dir)
     if fmu in ADAPTERS:
         return build_fmu(fmu, build_dir)
+    from kneecosim.errors import UsageError
+    from kneecosim.orchestration.master.fmu_file import FmuFile
+
     path = Path(fmu)
+    if path.is_dir():
+        raise UsageError(f"{fmu}: is a folder, not an FMU file")
     if not path.is_file():
-        raise FileNotFoundError(f"{fmu}: no such FMU file or kneecosim FMU name")
+        raise UsageError(f"{fmu}: no such FMU file or kneecosim FMU name")
+    try:
+        FmuFile(path)  # its model description read (bounded): an FMU, or bad input
+    except Exception as exc:  # noqa: BLE001 - any unreadable file is the user's input
+        raise UsageError(f"{fmu}: not a usable FMU: {' '.join(str(exc).split())}") from None
     return path
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import warnings
+from typing import Any
 
 import numpy as np
 
@@ -62,11 +63,33 @@ def _wrap(func):
     return run
 
 
+def instance_name(text: str) -> str:
+    """``--instance NAME``: a scenario component name (it becomes ``NAME.variable`` keys)."""
+    import re
+
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_-]*", text):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a component name (letters, digits, '_' or '-'; no '.' or '/')"
+        )
+    return text
+
+
+class _Instances(argparse.Action):
+    """Repeatable ``--instance``: each name once (a file with a key twice is refused by run)."""
+
+    def __call__(self, parser: Any, namespace: Any, value: Any, option: Any = None) -> None:
+        names = list(getattr(namespace, self.dest) or [])
+        if value in names:
+            parser.error(f"--instance {value}: given twice")
+        setattr(namespace, self.dest, [*names, value])
+
+
 def _add_common(p: argparse.ArgumentParser, instance: str) -> None:
     p.add_argument("--out", help="parameter file to write (default: ./<DATA>.<kind>.toml)")
     p.add_argument(
         "--instance",
-        action="append",
+        action=_Instances,
+        type=instance_name,
         default=None,
         metavar="NAME",
         help=f"scenario component the parameters are for (default: {instance}; repeatable)",
@@ -156,7 +179,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="fraction at the end held out for R^2 (default 0.25; 0: none)",
     )
     p.add_argument("--out", help="parameter file to write (default: ./<DATA>.muscles.toml)")
-    p.add_argument("--instance", default="estimator", help="component name in the file")
+    p.add_argument(
+        "--instance", default="estimator", type=instance_name, help="component name in the file"
+    )
     p.set_defaults(func=_wrap(cmd_muscles), kind="muscles")
 
     p = cmds.add_parser(

@@ -122,7 +122,10 @@ def check_value(loc: str, var: Variable, value: Any) -> Any:
     if var.kind == "real":
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ScenarioError(f"{loc}: expected a number, got {value!r}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise ScenarioError(f"{loc}: {value} does not fit a 64-bit float") from None
         if not math.isfinite(value):
             raise ScenarioError(f"{loc}: value {value} is not finite")
         _check_bounds(loc, var, value, "")

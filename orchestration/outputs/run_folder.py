@@ -225,6 +225,15 @@ def prepare_output_folder(out: Path, case_names: Sequence[str] = ()) -> list[str
     """Check ``out`` for the run (cases ``case_names``), then remove the previous run's files;
     return what was removed. :class:`UnsafeFolder` (nothing changed) for a link or a file of
     someone else's where the run writes."""
+    try:
+        return _prepare(out, case_names)
+    except OSError as exc:
+        raise UnsafeFolder(
+            f"--out {out}: cannot use the output folder: {exc.strerror or exc}"
+        ) from None
+
+
+def _prepare(out: Path, case_names: Sequence[str]) -> list[str]:
     out.mkdir(parents=True, exist_ok=True)
     old = _read_manifest(out)
     files, folders = _planned(case_names)
@@ -278,4 +287,7 @@ def seal_output_folder(out: Path) -> None:
     manifest = _read_manifest(out)
     files = {name: _stamp(out / name) for name in manifest["files"]}
     files = {name: stamp for name, stamp in files.items() if stamp is not None}
-    _write_manifest(out, {"files": files, "folders": manifest["folders"]})
+    try:
+        _write_manifest(out, {"files": files, "folders": manifest["folders"]})
+    except OSError:  # an unwritable folder: the plan written before the run still stands
+        pass

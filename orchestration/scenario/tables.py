@@ -161,6 +161,10 @@ class Panel(FileModel):
             value = getattr(self, key)
             if isinstance(value, list) and len(value) != n:
                 raise fail(f"{key} has {len(value)} entries for {n} signals")
+        scales = self.scale if isinstance(self.scale, list) else [self.scale]
+        for factor in scales:
+            if factor == 0 or abs(factor) > 1e12:
+                raise fail(f"scale {factor}: a unit factor must be non-zero and at most 1e12")
         stray = [s for s in self.shared if s not in self.signals]
         if stray:
             raise fail(f"shared {', '.join(stray)} is not among the panel's signals")

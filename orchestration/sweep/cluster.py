@@ -47,6 +47,22 @@ def handshake_timeout() -> float:
     return value if 0 < value <= 30 else HANDSHAKE_TIMEOUT
 
 
+def scheduler_address(scheduler: str) -> tuple[str, int] | None:
+    """(host, port) of a tcp:// scheduler address (None for another scheme, left to Dask);
+    a one-line UsageError when it is not one (checked before a sweep writes anything)."""
+    scheme, _, rest = scheduler.rpartition("://")
+    if scheme not in ("", "tcp"):
+        return None
+    host, _, port_text = rest.rpartition(":")
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise UsageError(f"--scheduler {scheduler}: expected tcp://HOST:PORT") from None
+    if not 0 < port < 65536:
+        raise UsageError(f"--scheduler {scheduler}: port {port} is not a TCP port (1-65535)")
+    return host.strip("[]") or "127.0.0.1", port
+
+
 def probe_scheduler(scheduler: str, timeout: float) -> None:
     """Check that ``scheduler`` talks Dask's TCP protocol before Dask reads from it.
 
@@ -58,15 +74,10 @@ def probe_scheduler(scheduler: str, timeout: float) -> None:
     import socket
     import struct
 
-    scheme, _, rest = scheduler.rpartition("://")
-    if scheme not in ("", "tcp"):
+    address = scheduler_address(scheduler)
+    if address is None:
         return
-    host, _, port_text = rest.rpartition(":")
-    try:
-        port = int(port_text)
-    except ValueError:
-        raise UsageError(f"--scheduler {scheduler}: expected tcp://HOST:PORT") from None
-    host = host.strip("[]") or "127.0.0.1"
+    host, port = address
     try:
         with socket.create_connection((host, port), timeout=timeout) as conn:
             conn.settimeout(timeout)

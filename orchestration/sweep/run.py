@@ -79,7 +79,7 @@ from kneecosim.orchestration.scenario.schema import (
     load_scenario,
 )
 from kneecosim.orchestration.scenario.tables import Case
-from kneecosim.orchestration.sweep.cluster import dispatch, run_here
+from kneecosim.orchestration.sweep.cluster import dispatch, run_here, scheduler_address
 from kneecosim.orchestration.sweep.figure import plot_sweep
 from kneecosim.orchestration.sweep.files import fmu_variables, prepare_fmus, write_manifest
 from kneecosim.orchestration.sweep.schema import SweepCase, SweepSpec, expand_cases, load_sweep
@@ -218,6 +218,8 @@ def run_sweep(
     ``resolve_fmu`` turns an FMU name of the base scenario into a file (the app layer's
     resolver builds kneecosim FMUs; see :func:`kneecosim.sweep`).
     """
+    if scheduler:
+        scheduler_address(scheduler)  # a malformed address: exit 2 before anything is written
     spec = load_sweep(sweep_file)
     base = load_scenario(spec.base)
     timing = {
