@@ -160,7 +160,7 @@ def export_itself(folder: Path, fmus: dict) -> tuple[int, str]:
     return proc.returncode, f"{_line(proc.stderr)} ({kept})"
 
 
-LATE = "start_time = 1e15\nstop_time = 1000000000000000.1"
+LATE = "start_time = 1e15\nstop_time = 1000000000000001.0"
 EVENT = '[[events]]\ntime = {t}\nset = {{ "a.fail_at" = 9.0 }}\n'
 
 

@@ -12,6 +12,7 @@ without importing the app layer above it. The command line maps:
 
 from __future__ import annotations
 
+import errno
 import os
 import sys
 import traceback
@@ -118,12 +119,21 @@ def reported(command: Callable[[], int], debug: bool) -> int:
         return exc.code if isinstance(exc.code, int) else int(exc.code is not None)
     except BrokenPipeError:  # e.g. `kneecosim ... | head`
         return EXIT_FAILED
+    except OSError as exc:
+        if exc.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+            return _internal(exc, debug)
+        print(f"kneecosim: error: {exc.strerror} (a full disk: free space)", file=sys.stderr)
+        return EXIT_FAILED
     except BaseException as exc:  # noqa: B036 - fault boundary: the last line against tracebacks
-        if debug:
-            traceback.print_exc()
-        print(
-            f"kneecosim: internal error: {type(exc).__name__}: {one_line(exc)} "
-            "(rerun with --debug for the traceback)",
-            file=sys.stderr,
-        )
-        return EXIT_INTERNAL
+        return _internal(exc, debug)
+
+
+def _internal(exc: BaseException, debug: bool) -> int:
+    if debug:
+        traceback.print_exc()
+    print(
+        f"kneecosim: internal error: {type(exc).__name__}: {one_line(exc)} "
+        "(rerun with --debug for the traceback)",
+        file=sys.stderr,
+    )
+    return EXIT_INTERNAL

@@ -71,7 +71,12 @@ def test_internal_errors_exit_3_never_2(monkeypatch, tmp_path, capsys):
         raise TypeError("a bug in a metric")
 
     monkeypatch.setattr(runner, "compute_metrics", bad_metric)
-    args = ("run", "fes_step", "--stop-time", "0.05", "--out", str(tmp_path / "b"), "--quiet")
+    knee = tmp_path / "knee.toml"  # a metric whose window holds samples of this short run
+    knee.write_text(
+        '[simulation]\nstop_time = 0.05\nstep = 0.001\n[components.knee]\nfmu = "KneeJoint"\n'
+        '[[metrics]]\nname = "end"\nkind = "final_value"\nsignal = "knee.phi"\n'
+    )
+    args = ("run", str(knee), "--out", str(tmp_path / "b"), "--quiet")
     code, _, err = run_cli(*args, capsys=capsys)
     assert code == 3 and "internal error: TypeError: a bug in a metric" in err, err
 

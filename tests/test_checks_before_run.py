@@ -17,7 +17,7 @@ def test_a_metric_window_after_the_stop_time_is_exit_2_before_any_case_runs(tmp_
     out = tmp_path / "out"
     outcome = run_cli(["run", "fes_step", "--stop-time", "1"], out)
     assert outcome.code == 2, outcome.stderr
-    assert "settling_time" in outcome.stderr and "holds no sample" in outcome.stderr
+    assert "settling_time" in outcome.stderr and "would hold no sample" in outcome.stderr
     assert not out.exists()
 
 
@@ -47,6 +47,6 @@ def test_scenarios_that_cannot_run_as_declared_are_exit_2(tmp_path, fmu, extra, 
 
 
 def test_time_stamps_that_lose_resolution_are_exit_2(tmp_path, fmu):
-    path = _scenario(tmp_path, fmu, 0, start_time=1e15, stop_time=1e15 + 0.1)
+    path = _scenario(tmp_path, fmu, 0, start_time=1e15, stop_time=1e15 + 1.0)
     outcome = run_cli(["run", str(path)], tmp_path / "out")
     assert outcome.code == 2 and "too coarse for the step" in outcome.stderr, outcome.stderr

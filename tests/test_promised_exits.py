@@ -145,3 +145,45 @@ def test_an_unwritable_out_between_cases_is_a_failed_run(tmp_path, fmu):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "failed" and "cannot write into" in summary["message"]
     assert json.loads((out / "a" / "summary.json").read_text())["status"] == "ok"
+
+
+def _fmu_with(tmp_path: Path, fmu: Path, members: dict[str, bytes]) -> Path:
+    copy = tmp_path / "Extra.fmu"
+    copy.write_bytes(fmu.read_bytes())
+    with zipfile.ZipFile(copy, "a") as z:
+        for name, data in members.items():
+            z.writestr(name, data)
+    return copy
+
+
+def test_an_fmu_of_too_many_members_is_refused_and_the_cap_overridable(tmp_path, fmu):
+    many = _fmu_with(tmp_path, fmu, {f"resources/m{i}": b"" for i in range(10_001)})
+    path = _scenario(tmp_path, many, 0)
+    proc = cli("run", str(path), "--out", str(tmp_path / "a"), "--quiet")
+    assert proc.returncode == 2 and "10" in proc.stderr and "members" in proc.stderr
+    env = {**os.environ, "KNEECOSIM_MAX_ZIP_MEMBERS": "20000"}
+    proc = cli("run", str(path), "--out", str(tmp_path / "b"), "--quiet", env=env)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_a_full_temp_folder_while_unpacking_is_a_failed_run_not_bad_input(tmp_path, fmu):
+    import resource
+
+    big = _fmu_with(tmp_path, fmu, {"resources/blob": os.urandom(400_000)})
+    path = _scenario(tmp_path, big, 0)
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+
+    def small_files() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (200_000, 200_000))
+
+    proc = subprocess.run(
+        [*CLI, "run", str(path), "--out", str(tmp_path / "out"), "--quiet"],
+        env={**os.environ, "TMPDIR": str(tmp)},
+        preexec_fn=small_files,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 1, proc.stderr
+    assert "cannot extract" in proc.stderr and "internal" not in proc.stderr

@@ -9,7 +9,12 @@ Every extraction site (FMUs for the master and ``doctor``, SSP packages) goes th
 - its members would take more than :data:`MAX_UNCOMPRESSED_BYTES` once extracted
   (``KNEECOSIM_MAX_UNZIPPED_MB`` overrides, in MiB);
 - a member inflates more than :data:`MAX_COMPRESSION_RATIO` times its compressed size
-  (``KNEECOSIM_MAX_ZIP_RATIO`` overrides), the mark of a decompression bomb.
+  (``KNEECOSIM_MAX_ZIP_RATIO`` overrides), the mark of a decompression bomb;
+- it has more than :data:`DEFAULT_MAX_MEMBERS` members (``KNEECOSIM_MAX_ZIP_MEMBERS``
+  overrides): an FMU holds tens, 100 000 empty members would cost seconds and inodes.
+
+A temporary folder that fills up while an archive is extracted is not bad input: the
+``OSError`` (no space left, quota) goes up as it is, a failed run (exit 1), not exit 2.
 
 The declared sizes are checked before anything is written, and the bytes actually written are
 counted during extraction (a member whose data inflate past its declared size is refused too);
@@ -18,6 +23,7 @@ a refused extraction leaves no folder behind.
 
 from __future__ import annotations
 
+import errno
 import os
 import shutil
 import tempfile
@@ -26,11 +32,16 @@ from pathlib import Path, PurePosixPath
 
 from kneecosim.orchestration.scenario.schema import ScenarioError
 
+#: errno values of a full file system (no space, quota, a file-size limit).
+FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+
 #: Default cap on the total uncompressed size of one archive: 1 GiB.
 DEFAULT_MAX_UNCOMPRESSED_MB = 1024
 #: Default cap on one member's uncompressed / compressed size (deflate of ordinary FMU content,
 #: shared libraries, XML, Python sources, stays far below; a bomb of zeros is about 1000).
 DEFAULT_MAX_COMPRESSION_RATIO = 200.0
+#: Default cap on the number of members of one archive.
+DEFAULT_MAX_MEMBERS = 10_000
 #: Members smaller than this are never refused for their ratio (a tiny file compresses oddly).
 RATIO_FLOOR_BYTES = 1 << 20
 _CHUNK = 1 << 20
@@ -94,6 +105,12 @@ def check_archive(path: str | Path) -> list[zipfile.ZipInfo]:
         raise ArchiveError(f"{path}: not a zip archive ({exc})") from None
     except OSError as exc:
         raise ArchiveError(f"{path}: cannot read the archive: {exc.strerror or exc}") from None
+    most = int(_env_number("KNEECOSIM_MAX_ZIP_MEMBERS", DEFAULT_MAX_MEMBERS))
+    if len(members) > most:
+        raise ArchiveError(
+            f"{path}: {len(members)} members, more than the {most} an FMU may hold; "
+            "KNEECOSIM_MAX_ZIP_MEMBERS raises the limit"
+        )
     total = 0
     for info in members:
         _check_name(path, info.filename)
@@ -154,7 +171,15 @@ def extract_archive(
         if made:
             shutil.rmtree(folder, ignore_errors=True)
         raise
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+    except OSError as exc:
+        if made:
+            shutil.rmtree(folder, ignore_errors=True)
+        if exc.errno in FULL:  # the temporary folder is full: not the archive's fault
+            raise OSError(
+                exc.errno, f"cannot extract {path.name} into {folder.parent}: {exc.strerror}"
+            ) from None
+        raise ArchiveError(f"{path}: cannot extract the archive: {exc.strerror or exc}") from None
+    except (zipfile.BadZipFile, EOFError) as exc:
         if made:
             shutil.rmtree(folder, ignore_errors=True)
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from kneecosim.orchestration.guard.safe_archive import FULL
 from kneecosim.orchestration.master.fmi import FmuFile, Slave, Variable
 from kneecosim.orchestration.master.ports import INT_RANGES, Ports
 from kneecosim.orchestration.scenario.schema import Scenario, ScenarioError
@@ -56,6 +57,8 @@ def load_components(
             try:
                 slave = Slave(fmu, comp.name)
             except Exception as exc:  # noqa: BLE001 - fault boundary: foreign code instantiates
+                if isinstance(exc, OSError) and exc.errno in FULL:  # a full temporary folder
+                    raise
                 raise ScenarioError(
                     f"{sc.where}: component '{comp.name}': cannot instantiate {path.name}: {exc}"
                 ) from None

@@ -223,18 +223,18 @@ def _check_times(sc: Scenario) -> None:
     start, stop, step = sim.start_time, sim.stop_time, sim.step
     if stop <= start:
         raise fail(f"simulation.stop_time ({stop}) must be after start_time ({start})")
-    spacing = math.ulp(max(abs(start), abs(stop)))
-    if spacing > 1e-6 * step:
-        raise fail(
-            f"simulation: time stamps near {max(abs(start), abs(stop)):.6g} s are {spacing:.3g} s "
-            f"apart as floating-point numbers, too coarse for the step {step} s (the times of "
-            "the rows would repeat); start the run nearer to 0"
-        )
     duration = stop - start
     if steps_in(duration, step) is None:
         raise fail(
             f"simulation: stop_time - start_time = {duration:.12g} s must be a whole number "
             f"(1 to {MAX_STEPS:.0e}) of the step {step} s"
+        )
+    spacing = math.ulp(max(abs(start), abs(stop)))
+    if spacing > 1e-3 * step:
+        raise fail(
+            f"simulation: time stamps near {max(abs(start), abs(stop)):.6g} s are {spacing:.3g} s "
+            f"apart as floating-point numbers, too coarse for the step {step} s (the times of "
+            "the rows would repeat); start the run nearer to 0"
         )
     interval = sc.output_interval
     if steps_in(interval, step) is None or steps_in(duration, interval) is None:
@@ -279,9 +279,13 @@ def _check_times(sc: Scenario) -> None:
     for i, m in enumerate(sc.metrics):
         if (m.start is not None and m.start > stop) or (m.end is not None and m.end < start):
             raise fail(
-                f"metrics[{i}] ({m.name}): its window [{start if m.start is None else m.start}, "
-                f"{stop if m.end is None else m.end}] s holds no sample of the run "
-                f"[{start}, {stop}] s"
+                f"metrics[{i}] ({m.name}): its window "
+                + (
+                    f"starts at {m.start} s, after"
+                    if m.start is not None and m.start > stop
+                    else f"ends at {m.end} s, before"
+                )
+                + f" the run [{start}, {stop}] s: it would hold no sample"
             )
 
 
