@@ -124,7 +124,7 @@ def reported(command: Callable[[], int], debug: bool) -> int:
             return _internal(exc, debug)
         print(f"kneecosim: error: {exc.strerror} (a full disk: free space)", file=sys.stderr)
         return EXIT_FAILED
-    except BaseException as exc:  # noqa: B036 - fault boundary: the last line against tracebacks
+    except BaseException as exc:  # noqa: B036, BLE001 - fault boundary: the last line against tracebacks
         return _internal(exc, debug)
 
 

@@ -32,6 +32,7 @@ class LibcosimError(RuntimeError):
 
 
 def libcosim_available() -> bool:
+    """Whether libcosimpy can be imported here (libcosim has x86_64 wheels only)."""
     try:
         import libcosimpy.CosimExecution  # noqa: F401
     except Exception:  # noqa: BLE001 - any import failure means "not usable here"
@@ -48,7 +49,7 @@ def _last_error() -> str:
 
     try:
         return get_last_error_message()
-    except Exception:  # noqa: BLE001
+    except Exception:  # noqa: BLE001 - only the text of an error already being raised
         return "(no message)"
 
 
