@@ -30,7 +30,7 @@ import tempfile
 import zipfile
 from pathlib import Path, PurePosixPath
 
-from kneecosim.orchestration.scenario.schema import ScenarioError
+from kneecosim.orchestration.scenario.errors import ScenarioError
 
 #: errno values of a full file system (no space, quota, a file-size limit).
 FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)

@@ -15,6 +15,7 @@ from typing import Any
 from kneecosim.orchestration.guard.safe_archive import FULL
 from kneecosim.orchestration.master.fmi import FmuFile, Slave, Variable
 from kneecosim.orchestration.master.fmu_file import is_unreadable_fmu
+from kneecosim.orchestration.master.instances import acquire
 from kneecosim.orchestration.master.ports import INT_RANGES, Ports
 from kneecosim.orchestration.scenario.schema import Scenario, ScenarioError
 
@@ -57,7 +58,7 @@ def load_components(
             multiple = max(1, round(step / sc.step))
             crash_guard.in_fmi_call(crash_guard.INSTANTIATING, index)  # named if it crashes
             try:
-                slave = Slave(fmu, comp.name)
+                slave = acquire(fmu, comp.name)  # new, or reused in a sweep worker
             except Exception as exc:  # noqa: BLE001 - fault boundary: foreign code instantiates
                 if isinstance(exc, OSError) and exc.errno in FULL:  # a full temporary folder
                     raise

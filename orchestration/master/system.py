@@ -28,6 +28,7 @@ from kneecosim.orchestration.master.algorithm import (
     read_outputs,
 )
 from kneecosim.orchestration.master.fmi import FmuFile, TerminationRequest, as_view
+from kneecosim.orchestration.master.instances import release
 from kneecosim.orchestration.master.loading import Component, FmuResolver, load_components
 from kneecosim.orchestration.master.manipulators import (
     Manipulator,
@@ -288,8 +289,10 @@ class System:
         """Terminate and free every instance and remove the extracted FMUs."""
         from kneecosim.orchestration.guard import crash_guard
 
+        ran = getattr(self, "_initialised", False)
         for index, comp in enumerate(self.components.values()):
-            comp.slave.free(lambda call, i=index: crash_guard.in_fmi_call(call, i))
+            # freed (or reset for reuse); a crash in terminate or free names the instance
+            release(comp.slave, ran, lambda call, i=index: crash_guard.in_fmi_call(call, i))
         crash_guard.STEP_CELL[1] = crash_guard.IN_MASTER
         for fmu in self._files.values():
             fmu.cleanup()

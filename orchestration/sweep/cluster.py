@@ -12,20 +12,49 @@ from pathlib import Path
 from typing import Any
 
 from kneecosim.errors import UsageError
-from kneecosim.orchestration.sweep.tasks import CaseTask, _failed_row, run_case, run_case_supervised
+from kneecosim.orchestration.sweep.tasks import CaseTask, _failed_row, _finished, run_case
 
 
 def run_here(tasks: list[CaseTask], progress: bool, records: dict[str, dict[str, Any]]) -> bool:
-    """``workers = 0``: the runs one after another in this process, no Dask (debugging, and the
-    baseline of bench/sweep_speedup.py)."""
+    """``workers = 0``: the runs one after another, no Dask (debugging, and the baseline of
+    bench/sweep_speedup.py), in one supervised child reusing its instances: an FMU that crashes
+    ends the child, not the caller; the runs finished before it are kept, the others are failed
+    rows retried next time."""
     from tqdm import tqdm
 
+    from kneecosim.orchestration.guard import crash_guard
+    from kneecosim.orchestration.master.instances import reusing_instances
+
+    def every_run() -> dict[str, dict[str, Any]]:
+        done: dict[str, dict[str, Any]] = {}
+        with reusing_instances():  # the instances the runs reuse are freed at the end
+            for task in tqdm(tasks, unit="run", desc="sweep", disable=not progress):
+                done[task.run_id] = run_case(task)
+        return done
+
     try:
-        for task in tqdm(tasks, unit="run", desc="sweep", disable=not progress):
-            records[task.run_id] = run_case_supervised(task)
+        records.update(crash_guard.call_supervised(every_run))
     except KeyboardInterrupt:
+        _from_disk(tasks, records, None)
         return False
+    except crash_guard.ChildEnded as ended:
+        _from_disk(tasks, records, f"the sweep's process died with a run: {ended}")
     return True
+
+
+def _from_disk(tasks: list[CaseTask], records: dict[str, dict[str, Any]], reason: str | None):
+    """The records of the runs finished on disk; the others failed with ``reason`` (not kept:
+    retried next time), or left out (pending) when ``reason`` is None."""
+    for task in tasks:
+        record = _finished(Path(task.run_dir), task.fingerprint)
+        if record is not None:
+            records[task.run_id] = record
+        elif reason is not None:
+            records[task.run_id] = {
+                "run_id": task.run_id,
+                "row": _failed_row(task, reason),
+                "persisted": False,
+            }
 
 
 def _sees(folder: str) -> bool:
