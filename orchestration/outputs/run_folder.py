@@ -25,7 +25,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from kneecosim.orchestration.scenario.base import ScenarioError
+from kneecosim.orchestration.scenario.errors import ScenarioError
 
 LOCK_NAME = ".kneecosim.lock"
 MANIFEST_NAME = ".kneecosim-manifest.json"
