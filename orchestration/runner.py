@@ -9,11 +9,14 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from kneecosim.orchestration.guard import crash_guard
 from kneecosim.orchestration.guard.limits import expected_rows, plan_recording
 from kneecosim.orchestration.master.loading import FmuResolver
 from kneecosim.orchestration.master.outcome import RunResult
 from kneecosim.orchestration.master.system import System
+from kneecosim.orchestration.master.wiring import check_without_instantiating
 from kneecosim.orchestration.outputs.formats import describe_columns, write_outputs
 from kneecosim.orchestration.outputs.metrics import (
     MetricError,
@@ -22,6 +25,7 @@ from kneecosim.orchestration.outputs.metrics import (
     evaluate_criteria,
 )
 from kneecosim.orchestration.outputs.recorder import Recorder, write_summary
+from kneecosim.orchestration.outputs.run_folder import prepare_output_folder, seal_output_folder
 from kneecosim.orchestration.scenario.schema import (
     Scenario,
     ScenarioError,
@@ -151,6 +155,8 @@ def run_single(
     "auto" steps in the compiled kernel when every FMU is native (``step_kernel``), "python"
     forces the Python loop (the reference), "compiled" the kernel (an error if it cannot).
     """
+    # before the FMUs load: a crash while instantiating one names it, and leaves a summary
+    crash_guard.announce_run(scenario, out_dir, [], list(scenario.components), False)
     system = System(scenario, resolve_fmu, stepping=stepping)
     try:
         missing = system.unconnected_inputs
@@ -227,8 +233,54 @@ def run_scenario(
     ``stepping`` as for :func:`run_single`."""
     overrides = overrides or {}
     wall0 = time.perf_counter()
+    planned = case_scenarios(scenario, overrides)
+    for sc in planned.values():  # every case's input checked before anything is written
+        wiring = check_without_instantiating(sc, resolve_fmu)
+        check_recorded(sc, [f"{c}.{v}" for c, v in wiring.record])
+    prepare_output_folder(out_dir, [c.name for c in scenario.cases])
+    try:
+        return _run_planned(
+            scenario,
+            planned,
+            out_dir,
+            resolve_fmu,
+            wall0,
+            (progress, abandon_hung_steps, output_format, stepping),
+            figure,
+            figure_formats,
+        )
+    finally:
+        seal_output_folder(out_dir)
+
+
+def case_scenarios(scenario: Scenario, overrides: dict[str, Any]) -> dict[str | None, Scenario]:
+    """What each run of ``scenario`` runs: case name -> the case's scenario (its ``set``, then
+    ``overrides``; its own criteria); ``{None: ...}`` for a scenario without cases."""
     if not scenario.cases:
-        sc = apply_overrides(scenario, overrides)
+        return {None: apply_overrides(scenario, overrides)}
+    planned: dict[str | None, Scenario] = {}
+    for case in scenario.cases:
+        sc = apply_overrides(scenario, case.set, where=f"case '{case.name}'")
+        sc = apply_overrides(sc, overrides).renamed(f"{scenario.name}/{case.name}")
+        planned[case.name] = sc.model_copy(
+            update={"criteria": criteria_for_case(sc.criteria, case.name)}
+        )
+    return planned
+
+
+def _run_planned(
+    scenario: Scenario,
+    planned: dict[str | None, Scenario],
+    out_dir: Path,
+    resolve_fmu: FmuResolver,
+    wall0: float,
+    options: tuple[bool, bool, str, str],
+    figure: bool,
+    figure_formats: tuple[str, ...],
+) -> dict[str, Any]:
+    progress, abandon_hung_steps, output_format, stepping = options
+    if not scenario.cases:
+        sc = planned[None]
         summary, data = run_single(
             sc, out_dir, resolve_fmu, progress, abandon_hung_steps, output_format, stepping
         )
@@ -237,18 +289,22 @@ def run_scenario(
     else:
         runs, cases = [], []
         for case in scenario.cases:
-            sc = apply_overrides(scenario, case.set, where=f"case '{case.name}'")
-            sc = apply_overrides(sc, overrides).renamed(f"{scenario.name}/{case.name}")
-            sc = sc.model_copy(update={"criteria": criteria_for_case(sc.criteria, case.name)})
-            case_summary, data = run_single(
-                sc,
-                out_dir / case.name,
-                resolve_fmu,
-                progress,
-                abandon_hung_steps,
-                output_format,
-                stepping,
-            )
+            sc = planned[case.name]
+            try:
+                case_summary, data = run_single(
+                    sc,
+                    out_dir / case.name,
+                    resolve_fmu,
+                    progress,
+                    abandon_hung_steps,
+                    output_format,
+                    stepping,
+                )
+            except OSError as exc:  # --out became unwritable between cases: a failed run
+                reason = f"cannot write into {out_dir / case.name}: {exc.strerror or exc}"
+                case_summary = {"scenario": sc.name, "status": "failed", "message": reason}
+                case_summary["fault"] = "write"
+                data = {"time": np.zeros(0)}
             case_summary["case"] = case.name
             case_summary["label"] = case.display
             if case.law is not None:
@@ -278,7 +334,13 @@ def run_scenario(
 
         layout = scenario.plot.layout()
         if summary["status"] in ENDED_NORMALLY:  # the results are written: a failure is a bug
-            summary["figure"] = str(plot_runs(layout, runs, out_dir / "figure.png", figure_formats))
+            try:
+                png = plot_runs(layout, runs, out_dir / "figure.png", figure_formats)
+                summary["figure"] = str(png)
+            except OSError as exc:  # a full disk: the run's outputs are not whole
+                reason = f"cannot write the figure in {out_dir}: {exc.strerror or exc}"
+                warn(reason)
+                summary.update(status="failed", message=reason, fault="write")
         else:
             try:
                 png = plot_runs(layout, runs, out_dir / "figure.png", figure_formats)

@@ -241,6 +241,13 @@ def _check_times(sc: Scenario) -> None:
             f"simulation: stop_time - start_time = {duration:.12g} s must be a whole number "
             f"(1 to {MAX_STEPS:.0e}) of the step {step} s"
         )
+    spacing = math.ulp(max(abs(start), abs(stop)))
+    if spacing > 1e-3 * step:
+        raise fail(
+            f"simulation: time stamps near {max(abs(start), abs(stop)):.6g} s are {spacing:.3g} s "
+            f"apart as floating-point numbers, too coarse for the step {step} s (the times of "
+            "the rows would repeat); start the run nearer to 0"
+        )
     interval = sc.output_interval
     if steps_in(interval, step) is None or steps_in(duration, interval) is None:
         raise fail(
@@ -261,9 +268,37 @@ def _check_times(sc: Scenario) -> None:
                 f"components.{name}.step {comp.step} s does not divide the run "
                 f"({duration:.12g} s): its last step would overshoot the stop time"
             )
+    set_at: dict[tuple[float, str], int] = {}
     for ev in sc.events:
-        if not start <= ev.time <= stop:
-            raise fail(f"events: the event at t={ev.time} s is outside the run [{start}, {stop}] s")
+        if not start <= ev.time < stop:
+            raise fail(
+                f"events: the event at t={ev.time} s is outside the run [{start}, {stop}) s "
+                "(an event at the stop time would never act)"
+            )
+        for key in ev.values:
+            comp = sc.components.get(key.split(".", 1)[0])
+            h = comp.step if comp is not None and comp.step is not None else step
+            if ev.time > start and steps_in(ev.time - start, h) is None:
+                raise fail(
+                    f"events: the event at t={ev.time} s setting {key} is not on its instance's "
+                    f"step grid (start_time {start} s + a whole number of steps of {h} s); the "
+                    "master would apply it only at the next communication point"
+                )
+            at = (round((ev.time - start) / step), key)
+            if at in set_at:
+                raise fail(f"events: two events at t={ev.time} s set {key}; only one value can act")
+            set_at[at] = 1
+    for i, m in enumerate(sc.metrics):
+        if (m.start is not None and m.start > stop) or (m.end is not None and m.end < start):
+            raise fail(
+                f"metrics[{i}] ({m.name}): its window "
+                + (
+                    f"starts at {m.start} s, after"
+                    if m.start is not None and m.start > stop
+                    else f"ends at {m.end} s, before"
+                )
+                + f" the run [{start}, {stop}] s: it would hold no sample"
+            )
 
 
 def _instance(sc: Scenario, ref: str, what: str) -> None:
@@ -290,12 +325,22 @@ def _check_names(sc: Scenario) -> None:
     for ev in sc.events:
         for key in ev.values:
             _instance(sc, key, f"events: the event at t={ev.time} s sets")
+    from kneecosim.orchestration.outputs.run_folder import portable_name_problem
+
     names = [c.name for c in sc.cases]
     for i, case in enumerate(sc.cases):
         if names.index(case.name) != i:
             raise fail(f"cases[{i}].name: case '{case.name}' is declared twice")
+        problem = portable_name_problem(case.name, names[:i])
+        if problem:
+            raise fail(f"cases[{i}].name: '{case.name}' {problem}: it names the case's folder")
         for key in case.set:
             _instance(sc, key, f"cases[{i}].set")
+    for i, crit in enumerate(sc.criteria):
+        unknown = [n for n in crit.cases or [] if n not in names]
+        if unknown:
+            known = ", ".join(names) if names else "the scenario has no [[cases]]"
+            raise fail(f"criteria[{i}].cases: no case {', '.join(map(repr, unknown))} ({known})")
     if sc.record is not None:
         for i, ref in enumerate(sc.record):
             _instance(sc, ref, f"record[{i}]")

@@ -73,6 +73,7 @@ from pathlib import Path
 from typing import Any
 
 from kneecosim.orchestration.outputs.metrics import criteria_for_case
+from kneecosim.orchestration.outputs.run_folder import lock_output_folder, release_output_folder
 from kneecosim.orchestration.scenario.schema import (
     Scenario,
     ScenarioError,
@@ -80,7 +81,7 @@ from kneecosim.orchestration.scenario.schema import (
     load_scenario,
 )
 from kneecosim.orchestration.scenario.tables import Case
-from kneecosim.orchestration.sweep.cluster import dispatch, run_here
+from kneecosim.orchestration.sweep.cluster import dispatch, run_here, scheduler_address
 from kneecosim.orchestration.sweep.figure import plot_sweep
 from kneecosim.orchestration.sweep.files import fmu_variables, prepare_fmus, write_manifest
 from kneecosim.orchestration.sweep.schema import SweepCase, SweepSpec, expand_cases, load_sweep
@@ -252,6 +253,8 @@ def run_sweep(
     file's sample count; ``native`` (default: the file's ``native``) runs the base through
     ``native_swap``, which puts each block's native twin in place of its FMU.
     """
+    if scheduler:
+        scheduler_address(scheduler)  # a malformed address: exit 2 before anything is written
     spec = load_sweep(sweep_file, samples)
     base = load_scenario(spec.base)
     native = spec.sweep.native if native is None else native
@@ -283,6 +286,28 @@ def run_sweep(
         raise ScenarioError(
             f"--out {out}: cannot write the output folder: {exc.strerror or exc}"
         ) from None
+    lock_output_folder(out)  # one sweep or run at a time in this tree
+    try:
+        return _run_locked(
+            spec, base, selected, criteria, has_criteria, out, resolve_fmu,
+            (scheduler, workers, progress, figure, native),
+        )  # fmt: skip
+    finally:
+        release_output_folder(out)
+
+
+def _run_locked(
+    spec: SweepSpec,
+    base: Scenario,
+    selected: list[Case | None],
+    criteria: list[Any],
+    has_criteria: bool,
+    out: Path,
+    resolve_fmu: Callable[[str], Path],
+    options: tuple[str | None, int | None, bool, bool, bool],
+) -> SweepReport:
+    scheduler, workers, progress, figure, native = options
+    runs_dir = out / "runs"
     for stale in runs_dir.glob(".*.tmp-*"):  # left by an interrupted sweep
         shutil.rmtree(stale, ignore_errors=True)
 
