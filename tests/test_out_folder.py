@@ -14,7 +14,7 @@ import unicodedata
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from test_crash_guard import _scenario, build_crash_fmu
 from test_faults import run_cli
@@ -199,6 +199,9 @@ def plant(out: Path, outside: Path, entries: list[tuple[str, str]]) -> None:
     earlier_run=st.booleans(),
     entries=st.lists(st.tuples(st.sampled_from(NAMES), st.sampled_from(KINDS)), max_size=5),
 )
+@example(earlier_run=False, entries=[(".kneecosim.lock", "file")])
+@example(earlier_run=True, entries=[(".kneecosim-manifest.json", "file")])
+@example(earlier_run=False, entries=[(".kneecosim.lock", "folder")])
 def test_random_out_trees_change_nothing_outside_and_lose_nothing_of_the_users(
     tmp_path_factory, fmu, earlier_run, entries
 ):

@@ -136,6 +136,13 @@ def lock_output_folder(out: Path) -> None:
     if not stat.S_ISREG(os.fstat(fd).st_mode):
         os.close(fd)
         raise unsafe
+    held = os.pread(fd, 64, 0)
+    if held.strip() and not held.strip().isdigit():  # a lock holds a PID: this is a user's file
+        os.close(fd)
+        raise UnsafeFolder(
+            f"--out {out}: {path} is not a kneecosim lock file; move it away or choose another "
+            "--out"
+        )
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
@@ -168,14 +175,16 @@ def release_output_folder(out: Path) -> None:
 # -- the manifest -------------------------------------------------------------------------------
 def _read_manifest(out: Path) -> dict[str, Any]:
     path = out / MANIFEST_NAME
-    if path.is_symlink() or not path.is_file():
+    if path.is_symlink() or not path.exists():
         return {"files": {}, "folders": []}
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
-        files = {str(k): v for k, v in dict(data.get("files", {})).items()}
-        folders = [str(f) for f in data.get("folders", [])]
-    except (OSError, ValueError, TypeError, AttributeError):
-        return {"files": {}, "folders": []}
+        files = {str(k): v for k, v in dict(data["files"]).items()}
+        folders = [str(f) for f in data["folders"]]
+    except (OSError, ValueError, TypeError, AttributeError, KeyError):
+        raise UnsafeFolder(
+            f"--out {out}: {path} is not a kneecosim manifest; move it away or choose another --out"
+        ) from None
     return {"files": files, "folders": folders}
 
 
@@ -284,7 +293,10 @@ def _prepare(out: Path, case_names: Sequence[str]) -> list[str]:
 
 def seal_output_folder(out: Path) -> None:
     """Record in the manifest what the run left (size and time of each of its files)."""
-    manifest = _read_manifest(out)
+    try:
+        manifest = _read_manifest(out)
+    except UnsafeFolder:  # not ours (prepare refused it): nothing to record
+        return
     files = {name: _stamp(out / name) for name in manifest["files"]}
     files = {name: stamp for name, stamp in files.items() if stamp is not None}
     try:
