@@ -202,9 +202,7 @@ def second_round_rows(work: Path) -> list[str]:
         line = line.replace(str(ROOT), "<repo>")
         if len(line) > 400:
             line = line[:300] + " ... " + line[-90:]
-        rows.append(
-            f"| {i} | {_cell(case.issue_class)} | {_cell(case.what)} | {code} | `{_cell(line)}` |"
-        )
+        rows.append(f"| {i} | {_cell(case.kind)} | {_cell(case.what)} | {code} | `{_cell(line)}` |")
     return rows
 
 
