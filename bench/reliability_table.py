@@ -172,10 +172,57 @@ def outside_rows(work: Path) -> list[str]:
     return rows
 
 
+SECOND_HEADING = "## Reliability from outside, second round"
+SECOND_NOTES = """
+- `--out` is kneecosim's own: a link where a run writes is refused before anything is written,
+  and the run's files are written without following links (O_NOFOLLOW, new files renamed into
+  place). `.kneecosim-manifest.json` lists each run's files; a rerun removes only those, and
+  only as that run left them. The lock covers folders inside and around `--out` and is taken by
+  `kneecosim run`, `report`, `sweep` and `kneecosim.run(out=...)`.
+- `kneecosim.run` steps the FMUs in a supervised child by default (`isolate=False`: in this
+  process); `kneecosim report` and sweeps with `--workers 0` do too. The child is killed when
+  its parent dies (PR_SET_PDEATHSIG).
+"""
+
+
+def second_round_rows(work: Path) -> list[str]:
+    from reliability_second_round import cases as second_cases
+
+    fmus = outside_fmus(work / "fmus_second")
+    rows = ["| # | class | case | exit | what kneecosim says |", "|---|---|---|---|---|"]
+    for i, case in enumerate(second_cases(), 1):
+        folder = work / f"second_{i:02d}"
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "d.csv").write_text("time,phi\n0,0\n")
+        try:
+            code, line = case.run(folder, fmus)
+        except Exception as exc:  # noqa: BLE001 - the table shows what went wrong
+            code, line = -1, f"**CASE FAILED** {type(exc).__name__}: {exc}"
+        line = line.replace(str(folder), "<dir>").replace(str(work / "fmus_second"), "<fmus>")
+        line = line.replace(str(ROOT), "<repo>")
+        if len(line) > 400:
+            line = line[:300] + " ... " + line[-90:]
+        rows.append(f"| {i} | {_cell(case.kind)} | {_cell(case.what)} | {code} | `{_cell(line)}` |")
+    return rows
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "reliability.md")
+    parser.add_argument(
+        "--second-round-only",
+        action="store_true",
+        help="rerun only the second round's cases and replace that section of --out",
+    )
     args = parser.parse_args()
+    if args.second_round_only:
+        with tempfile.TemporaryDirectory(prefix="kneecosim_reliability_") as tmp:
+            rows = second_round_rows(Path(tmp))
+            section = "\n".join([SECOND_HEADING, "", *rows, SECOND_NOTES])
+        old = args.out.read_text().split(SECOND_HEADING)[0].rstrip("\n") + "\n\n"
+        args.out.write_text(old + section)
+        print(args.out)
+        return 0
     with tempfile.TemporaryDirectory(prefix="kneecosim_reliability_") as tmp:
         work = Path(tmp)
         fmus = build_test_fmus(work / "fmus")
@@ -198,6 +245,10 @@ def main() -> int:
                 "",
                 *outside_rows(work),
                 OUTSIDE_NOTES,
+                SECOND_HEADING,
+                "",
+                *second_round_rows(work),
+                SECOND_NOTES,
             ]
         )
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -15,7 +15,7 @@ import threading
 from typing import Any, NoReturn
 
 from kneecosim import __version__
-from kneecosim.errors import EXIT_USAGE, reported
+from kneecosim.errors import EXIT_USAGE, GuardedStdout, reported
 
 #: Every sub-command: ``module:function`` that registers it, and its one-line help. ``kneecosim
 #: --help`` (and a mistyped command) shows these lines without importing any command's module;
@@ -119,6 +119,12 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     argv = [a for a in argv if a != "--debug"]  # accepted anywhere on the line
+    if sys.stdout is None:  # started with stdout closed (>&-): nowhere to say what happened
+        print("kneecosim: error: standard output is closed; give it a file or /dev/null",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_USAGE
+    if not isinstance(sys.stdout, GuardedStdout):
+        sys.stdout = GuardedStdout(sys.stdout)
     previous = {}
     if threading.current_thread() is threading.main_thread():
         for name in ("SIGTERM", "SIGHUP"):  # handled as Ctrl-C is

@@ -12,7 +12,7 @@ summary byte for byte against a fresh process's.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 from kneecosim.orchestration.master.fmi import FmuFile, Slave
@@ -36,8 +36,9 @@ def acquire(fmu: FmuFile, instance_name: str) -> Slave:
     return Slave(fmu, instance_name)
 
 
-def release(slave: Slave, ran: bool) -> None:
-    """Free ``slave``, or (when reusing, and the system ``ran``) reset it and keep it."""
+def release(slave: Slave, ran: bool, entering: Callable[[int], None] | None = None) -> None:
+    """Free ``slave``, or (when reusing, and the system ``ran``) reset it and keep it
+    (``entering``: as for :meth:`Slave.free`, told each FMI call first)."""
     if _DEPTH[0] and ran:
         idle = _IDLE.setdefault((slave.fmu._key, slave.name), [])
         if len(idle) < KEEP and slave.reset():
@@ -45,7 +46,7 @@ def release(slave: Slave, ran: bool) -> None:
             hold.unzip()
             idle.append((slave, hold))
             return
-    slave.free()
+    slave.free(entering)
 
 
 def free_idle() -> None:

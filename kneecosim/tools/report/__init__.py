@@ -22,7 +22,7 @@ __all__ = ["register", "run_report"]
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from kneecosim.app.options import make_output_folder
+    from kneecosim.app.options import claim_output_folder, make_output_folder
     from kneecosim.errors import UsageError
     from kneecosim.resources import scenarios_dir
     from kneecosim.tools.report.registry import load_registry
@@ -35,6 +35,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
         raise UsageError(f"--only: {exc}") from None
     out = Path(args.out)
     make_output_folder(out)
+    claim_output_folder(out)  # one report (or run) at a time in this tree
 
     def log(text: str) -> None:
         if not args.quiet:
@@ -43,13 +44,13 @@ def _cmd_report(args: argparse.Namespace) -> int:
     summary = run_report(
         out, only, args.build_dir, args.scenarios, args.bench_repeat, log, args.sensitivity
     )
-    n = len(summary["checks"])
-    print(
-        f"report: {summary['passed']} of {n} criteria pass, {len(summary['failed'])} fail, "
-        f"in {summary['time']:.1f} s; {summary['index']}"
-    )
+    print(f"report: {summary['headline']}, in {summary['time']:.1f} s; {summary['index']}")
+    for c in summary["claims"]:
+        if c["verdict"] != "reproduced":
+            print(f"  {c['verdict']}: {c['name']} ({c['figure']}): {c['ours']}")
     for c in summary["failed"]:
-        print(f"  FAIL {c.key}: {shown(c)} (bound {c.bound})")
+        if c.kind == "invariant":
+            print(f"  invariant FAILS {c.key}: {shown(c)} (bound {c.bound})")
     if summary["runs_failed"]:
         print(f"report: run(s) failed: {', '.join(summary['runs_failed'])}", file=sys.stderr)
         return 1
