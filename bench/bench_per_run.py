@@ -148,7 +148,7 @@ def main() -> int:
                 build = tmp / f"build-{tree.replace(' ', '-')}"
                 runs = []
                 for r in range(args.repeat + 1):  # the first also builds the twins
-                    out = tmp / f"out-{tree.replace(' ', '-')}-{r}"
+                    out = tmp / f"out-{path.stem}-{tree.replace(' ', '-')}-{r}"
                     argv = [str(path), "--native", "--out", str(out), "--build-dir", str(build)]
                     m = measure(kneecosim("run", *argv, "--quiet"), env)
                     rtf = json.loads((out / "summary.json").read_text())["real_time_factor"]
