@@ -13,6 +13,7 @@ from kneecosim.orchestration.guard import crash_guard
 from kneecosim.orchestration.guard.limits import plan_recording
 from kneecosim.orchestration.master.loading import FmuResolver
 from kneecosim.orchestration.master.outcome import RunResult
+from kneecosim.orchestration.master.pacing import Realtime
 from kneecosim.orchestration.master.system import System
 from kneecosim.orchestration.outputs.formats import describe_columns, write_outputs
 from kneecosim.orchestration.outputs.metrics import (
@@ -85,6 +86,7 @@ def _summary(scenario: Scenario, system: System, result: RunResult, rows: int) -
         else None,
         "fmu_step_wall_time": result.step_wall_time,
         "stepping": dict(system.stepping),
+        **({"realtime": system.realtime_summary} if system.realtime_summary else {}),
         "warnings": [
             f"input {n} is not connected and has no start value" for n in system.unconnected_inputs
         ],
@@ -139,6 +141,7 @@ def run_single(
     abandon_hung_steps: bool = False,
     output_format: str = "csv",
     stepping: str = "auto",
+    realtime: Realtime | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Run one scenario; return (summary, recorded arrays). Writes into out_dir if given.
 
@@ -150,8 +153,10 @@ def run_single(
     with results.json, the units of every column (see ``output_formats``). ``stepping``:
     "auto" steps in the compiled kernel when every FMU is native (``step_kernel``), "python"
     forces the Python loop (the reference), "compiled" the kernel (an error if it cannot).
+    ``realtime`` paces the run to the wall clock (:mod:`~.master.pacing`; the summary's
+    ``realtime`` says how well).
     """
-    system = System(scenario, resolve_fmu, stepping=stepping)
+    system = System(scenario, resolve_fmu, stepping=stepping, realtime=realtime)
     try:
         missing = system.unconnected_inputs
         if missing:
@@ -201,6 +206,8 @@ def run_single(
             metric_error = ScenarioError(f"{scenario.where}: metrics/criteria: {exc}")
             summary["metrics_error"] = str(metric_error)
     if out_dir is not None:
+        if system.pacer is not None:
+            system.pacer.write_lateness(out_dir / "lateness.csv", scenario.start_time)
         write_summary(out_dir / "summary.json", summary)
         crash_guard.announce_done(out_dir)
     if metric_error is not None:
@@ -219,16 +226,24 @@ def run_scenario(
     output_format: str = "csv",
     figure_formats: tuple[str, ...] = (),
     stepping: str = "auto",
+    realtime: Realtime | None = None,
 ) -> dict[str, Any]:
     """Run a scenario, or each of its ``[[cases]]`` into ``out_dir/<case>/``; draw the figure
     (``figure.png``, plus ``figure.svg`` / ``figure.pdf`` for each of ``figure_formats``);
-    ``stepping`` as for :func:`run_single`."""
+    ``stepping`` and ``realtime`` as for :func:`run_single`."""
     overrides = overrides or {}
     wall0 = time.perf_counter()
     if not scenario.cases:
         sc = apply_overrides(scenario, overrides)
         summary, data = run_single(
-            sc, out_dir, resolve_fmu, progress, abandon_hung_steps, output_format, stepping
+            sc,
+            out_dir,
+            resolve_fmu,
+            progress,
+            abandon_hung_steps,
+            output_format,
+            stepping,
+            realtime,
         )
         ok = summary["status"] in ENDED_NORMALLY
         runs = [(sc.name, data)] if ok or len(data["time"]) > 1 else []
@@ -246,6 +261,7 @@ def run_scenario(
                 abandon_hung_steps,
                 output_format,
                 stepping,
+                realtime,
             )
             case_summary["case"] = case.name
             case_summary["label"] = case.display

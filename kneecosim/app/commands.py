@@ -23,6 +23,12 @@ from kneecosim.app.options import (
     with_run_options,
 )
 from kneecosim.app.progress import build_progress
+from kneecosim.app.realtime import (
+    add_realtime_arguments,
+    realtime_from_arguments,
+    realtime_line,
+    select_cases,
+)
 from kneecosim.app.resolve import check_build_dir, fmu_resolver, known_fmus
 from kneecosim.errors import EXIT_FAILED, EXIT_OK, UsageError, reported
 from kneecosim.orchestration.outputs.run_folder import release_output_folder
@@ -188,7 +194,8 @@ def _run(args: argparse.Namespace) -> int:
     except OutputFormatError as exc:
         raise UsageError(str(exc)) from None
     scenario = with_run_options(load_any(args.scenario), RunOptions.from_arguments(args))
-    scenario = apply_native(scenario, args.native)
+    scenario = select_cases(apply_native(scenario, args.native), args.case)
+    realtime = realtime_from_arguments(args)
     for params_file in args.params or []:  # like the scenario file's own values: later
         # files, then a case's set, then --set win
         scenario = apply_overrides(
@@ -209,11 +216,14 @@ def _run(args: argparse.Namespace) -> int:
             output_format=args.format,
             figure_formats=figure_formats,
             stepping="python" if args.python_loop else "auto",
+            realtime=realtime,
         )
     finally:
         release_output_folder(out)
     if args.native:  # which loop stepped the twins (the compiled kernel, or why not)
         print(stepping_line(summary), file=sys.stderr)
+    if realtime is not None:
+        print(realtime_line(summary), file=sys.stderr)
     ok = _print_outcome(summary, scenario.name, out, getattr(args, "debug", False))
     return EXIT_OK if ok else EXIT_FAILED
 
@@ -255,6 +265,7 @@ def register_run(sub: Any) -> None:
         help="step in the master's Python loop even when every FMU is native (by default such "
         "runs step in the compiled kernel; the Python loop is the reference it equals)",
     )
+    add_realtime_arguments(p)
     p.set_defaults(func=_cmd_run)
 
 

@@ -46,6 +46,7 @@ class KernelComponent(ctypes.Structure):
         ("out_vrs", ctypes.c_void_p),
         ("out_values", ctypes.c_void_p),
         ("spent", ctypes.c_double),
+        ("overruns", ctypes.c_int64),
     ]
 
 
@@ -69,6 +70,12 @@ class KernelPlan(ctypes.Structure):
         ("fail_comp", ctypes.c_int64),
         ("fail_call", ctypes.c_int64),
         ("fail_status", ctypes.c_int64),
+        ("period_ns", ctypes.c_int64),
+        ("t0_ns", ctypes.c_int64),
+        ("k0", ctypes.c_int64),
+        ("late_us", ctypes.c_void_p),
+        ("n_late", ctypes.c_int64),
+        ("misses", ctypes.c_int64),
     ]
 
 

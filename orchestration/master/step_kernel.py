@@ -58,6 +58,7 @@ if TYPE_CHECKING:
     from kneecosim.orchestration.master.loading import Component
     from kneecosim.orchestration.master.manipulators import Manipulator
     from kneecosim.orchestration.master.observers import Observer, Sampler
+    from kneecosim.orchestration.master.pacing import Pacer
     from kneecosim.orchestration.master.system import System
 
 LOG = logging.getLogger(__name__)
@@ -184,10 +185,13 @@ class StepKernel:
         n_steps: int,
         guard: RunGuard,
         spent: dict[str, float],
+        pacer: Pacer | None = None,
     ) -> TerminationRequest | None:
         """:meth:`System._advance` with the steps taken in C; ``observers`` are those besides
-        the ``sampler``, ``spent`` the wall time per instance (added to)."""
+        the ``sampler``, ``spent`` the wall time per instance (added to); with a ``pacer`` the
+        kernel waits for each step's release (its figures go to the pacer)."""
         system, plan, run = self.system, self.plan, self.run
+        late = self._pace(pacer)
         start, base = system.scenario.start_time, system.scenario.step
         watch, stop, where = guard.watch, guard.stop, crash_guard.STEP_CELL
         calls = [(o.every, o.stepped) for o in observers]
@@ -211,6 +215,12 @@ class StepKernel:
             status = run(ctypes.byref(plan), end, next_change)
             if plan.n_rows:
                 sampler.add_rows(self.rows[: plan.n_rows])
+            if pacer is not None:
+                overruns = {comp.name: c.overruns for comp, c in zip(self.order, self.comps)}
+                pacer.add_segment(late[: plan.n_late], plan.misses, overruns)
+                plan.misses = 0
+                for c in self.comps:
+                    c.overruns = 0
             for comp, c in zip(self.order, self.comps):
                 spent[comp.name] += c.spent
                 c.spent = 0.0
@@ -224,6 +234,18 @@ class StepKernel:
                 if not k % every:
                     stepped(k, now)
         return None
+
+    def _pace(self, pacer: Pacer | None) -> np.ndarray | None:
+        """Hand the kernel the pacer's clock (or leave it unpaced); the lateness buffer."""
+        plan = self.plan
+        if pacer is None:
+            plan.period_ns = 0
+            return None
+        late = np.zeros(SEGMENT_STEPS)
+        self._keep.append(late)
+        plan.period_ns, plan.t0_ns, plan.k0 = pacer.period_ns, pacer.t0, pacer.k0
+        plan.late_us, plan.misses = late.ctypes.data, 0
+        return late
 
     def _fault(self, watch: list) -> TerminationRequest:
         """Raise what the Python loop raises for the fault the kernel stopped at (or return

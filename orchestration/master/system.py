@@ -37,6 +37,7 @@ from kneecosim.orchestration.master.manipulators import (
 )
 from kneecosim.orchestration.master.observers import Observer, Progress, Sampler
 from kneecosim.orchestration.master.outcome import MAX_LOGGED, RunResult, failure_result
+from kneecosim.orchestration.master.pacing import Pacer, Realtime
 from kneecosim.orchestration.master.ports import build_ports, exact_in_float, link_inputs
 from kneecosim.orchestration.master.step_kernel import choose as choose_kernel
 from kneecosim.orchestration.master.wiring import Wiring, check_wiring
@@ -52,8 +53,15 @@ class System:
         resolve_fmu: FmuResolver,
         manipulators: list[Manipulator] | None = None,
         stepping: str = "auto",
+        realtime: Realtime | None = None,
     ) -> None:
         self.scenario = scenario
+        #: pacing to the wall clock (None or factor 0: as fast as it goes)
+        self.realtime = realtime if realtime is not None and realtime.paced else None
+        #: the paced run's figures (``summary.json``'s ``realtime``), once run
+        self.realtime_summary: dict[str, Any] | None = None
+        #: the paced run's pacer (each base step's lateness), once run
+        self.pacer: Pacer | None = None
         #: "auto" (the compiled kernel when it can, else the Python loop), "python", "compiled"
         self.stepping_mode = stepping
         #: the loop the run used and why not the kernel: {"loop": ..., "reason": ...}
@@ -185,6 +193,7 @@ class System:
         self._k = 0
         guard.watch[1] = "initialisation"
         terminated = None
+        pacer = None
         try:
             guard.start(lambda: self._hang_result(guard, wall0, timing.spent), on_hang)
             algorithm = self.initialise(timing=timing)
@@ -192,11 +201,17 @@ class System:
             sampler.row = self._row  # built by initialise; called directly (the hot path)
             sampler.started(sc.start_time)
             kernel = choose_kernel(self, self.stepping_mode, timing.index)
+            if self.realtime is not None:
+                multiples = {c.name: c.multiple for c in self.order}
+                pacer = self.pacer = Pacer(self.realtime, sc.step, multiples)
+                pacer.begin(self._k, timing.spent)
             if kernel is None:
-                terminated = self._advance(algorithm, observers, manipulators, n_steps, guard)
+                terminated = self._advance(
+                    algorithm, observers, manipulators, n_steps, guard, pacer
+                )
             else:
                 terminated = kernel.advance(
-                    sampler, observers[1:], manipulators, n_steps, guard, timing.spent
+                    sampler, observers[1:], manipulators, n_steps, guard, timing.spent, pacer
                 )
             if terminated is not None:
                 read_outputs(self.components[terminated.instance], terminated.sim_time)
@@ -213,6 +228,9 @@ class System:
         finally:
             guard.watch[0] = 0.0
             guard.close()
+            if pacer is not None:
+                pacer.end(self._k, timing.spent)
+                self.realtime_summary = pacer.summary()
         wall = time.perf_counter() - wall0
         if terminated is not None:
             return RunResult(
@@ -234,11 +252,13 @@ class System:
         manipulators: list[Manipulator],
         n_steps: int,
         guard: RunGuard,
+        pacer: Pacer | None = None,
     ) -> TerminationRequest | None:
-        """The stepping loop (the hot path); the request of an FMU that ended the run, if any."""
+        """The stepping loop (the hot path); the request of an FMU that ended the run, if any.
+        With a ``pacer`` each base step waits for its release on the wall clock first."""
         start, base = self.scenario.start_time, self.scenario.step
         step, watch, stop = algorithm.step, guard.watch, guard.stop
-        where = algorithm.timing.where
+        where, spent = algorithm.timing.where, algorithm.timing.spent
         calls = [(o.every, o.stepped) for o in observers]
         next_change = first_change(manipulators)
         k = self._k
@@ -250,6 +270,8 @@ class System:
                 watch[1] = "event"
                 where[0], where[1] = t, IN_EVENT
                 next_change = apply_due(manipulators, t)
+            if pacer is not None:
+                pacer.wait(k, spent)
             try:
                 step(k, t)
             except TerminationRequest as request:

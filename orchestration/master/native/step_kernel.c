@@ -16,7 +16,8 @@
  * It knows FMI, nothing about what the FMUs model. Compiled with -ffp-contract=off: every grid
  * time is computed as Python computes it (start + k * base, t + h), bit for bit.
  */
-#define _POSIX_C_SOURCE 199309L /* clock_gettime under -std=c99 */
+#define _POSIX_C_SOURCE 200112L /* clock_gettime, clock_nanosleep under -std=c99 */
+#include <errno.h>
 #include <math.h>
 #include <stdbool.h>
 #include <stddef.h>
@@ -52,6 +53,7 @@ typedef struct {
     const uint32_t *out_vrs;
     double *out_values;
     double spent; /* wall seconds inside doStep, accumulated */
+    int64_t overruns; /* paced: doSteps longer than multiple * period_ns (accumulated) */
 } kc_component;
 
 typedef struct {
@@ -70,12 +72,35 @@ typedef struct {
     int64_t timed; /* measure the wall time of each doStep */
     int64_t k;     /* grid point: the next step to take (in and out) */
     int64_t fail_comp, fail_call, fail_status;
+    /* Pacing (orchestration/master/pacing.py): period_ns 0 = not paced. Step k is released at
+     * t0_ns + (k - k0) * period_ns on CLOCK_MONOTONIC; its deadline is the next release. */
+    int64_t period_ns, t0_ns, k0;
+    double *late_us;  /* the lateness of each step this call took, us (capacity: the segment) */
+    int64_t n_late;   /* written by the last call */
+    int64_t misses;   /* steps that ended after their deadline (accumulated) */
 } kc_plan;
 
 static double now(void) {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static int64_t now_ns(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (int64_t)ts.tv_sec * 1000000000 + (int64_t)ts.tv_nsec;
+}
+
+/* Before step k: count the previous step's deadline miss, sleep until step k's release (an
+ * absolute time: no drift), record how late step k begins. */
+static void pace(kc_plan *p, int64_t k) {
+    int64_t release = p->t0_ns + (k - p->k0) * p->period_ns;
+    if (k > p->k0 && now_ns() > release) p->misses += 1;
+    struct timespec ts = {(time_t)(release / 1000000000), (long)(release % 1000000000)};
+    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) == EINTR) {
+    }
+    p->late_us[p->n_late++] = 1e-3 * (double)(now_ns() - release);
 }
 
 static int fault(kc_plan *p, int64_t comp, int64_t call, int64_t status) {
@@ -119,7 +144,11 @@ static int do_step(kc_plan *p, kc_component *c, double t, int *status) {
     } else {
         *status = ((do_step2_fn)c->do_step)(c->handle, t, c->h, 1);
     }
-    if (p->timed) c->spent += now() - w0;
+    if (p->timed) {
+        double dw = now() - w0;
+        c->spent += dw;
+        if (p->period_ns && dw * 1e9 > (double)(c->multiple * p->period_ns)) c->overruns += 1;
+    }
     return terminate && *status <= 1; /* a failed step is a failure, whatever it asks */
 }
 
@@ -193,10 +222,12 @@ int kc_run(kc_plan *p, int64_t k_end, double next_change) {
     int64_t k = p->k;
     int64_t first = k;
     p->n_rows = 0;
+    p->n_late = 0;
     while (k < k_end) {
         double t = p->start + (double)k * p->base;
         if (k != first && t >= next_change) break;
         if (!((k + 1) % p->every) && p->n_rows >= p->row_capacity) break; /* buffer full */
+        if (p->period_ns) pace(p, k);
         int rc = p->jacobi ? step_jacobi(p, k, t) : step_gauss_seidel(p, k, t);
         if (rc != KC_DONE) {
             p->k = k;
