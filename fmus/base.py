@@ -27,7 +27,8 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 @dataclass(frozen=True)
 class Var:
-    """One FMU variable as declared by an adapter (SI units; "1" declares it dimensionless)."""
+    """One FMU variable as declared by an adapter (SI units; "1" declares it dimensionless, ""
+    declares no unit: a live stream's channel carries its source's)."""
 
     name: str
     causality: str  # "parameter" | "input" | "output"

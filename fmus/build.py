@@ -39,6 +39,8 @@ ADAPTERS: dict[str, str] = {
     "Wearer": "wearer:Wearer",
     "OrthosisEncoder": "orthosis_hardware:OrthosisEncoder",
     "OrthosisMotor": "orthosis_hardware:OrthosisMotor",
+    "LslInlet": "lsl_inlet:LslInlet",  # live signals (Lab Streaming Layer)
+    "LslOutlet": "lsl_outlet:LslOutlet",
     "KneeJointC": "knee_joint:KneeJoint",  # native C (NATIVE_SOURCES), KneeJoint's interface
 }
 

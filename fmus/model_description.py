@@ -117,7 +117,7 @@ def complete_description(xml_text: bytes, adapter: type[BlockAdapter]) -> bytes:
         root.set("description", adapter.MODEL_DESCRIPTION)
     used_units: list[str] = []
     for v in adapter.VARIABLES:
-        if v.kind == "real" and v.unit not in used_units:
+        if v.kind == "real" and v.unit and v.unit not in used_units:
             if v.unit not in UNITS and v.unit != DIMENSIONLESS:
                 raise ValueError(f"{adapter.__name__}.{v.name}: unit '{v.unit}' is not in UNITS")
             used_units.append(v.unit)
@@ -146,7 +146,8 @@ def complete_description(xml_text: bytes, adapter: type[BlockAdapter]) -> bytes:
             sv.set("description", var.description)
         typed = sv[0]
         if var.kind == "real":
-            typed.set("unit", var.unit)
+            if var.unit:  # "" declares no unit: the value carries its source's (a live stream)
+                typed.set("unit", var.unit)
             if typed.get("start") is not None:  # pythonfmu writes 16 digits: not always exact
                 typed.set("start", xs_double(var.start))
             if var.min is not None:

@@ -75,7 +75,7 @@ def fmi3_description(adapter: type, name: str, token: str, options: Mapping[str,
     )
     used: list[str] = ["s"]
     for v in variables:
-        if v.kind == "real" and v.unit not in used:
+        if v.kind == "real" and v.unit and v.unit not in used:
             if v.unit not in UNITS and v.unit != DIMENSIONLESS:
                 raise ValueError(f"{adapter.__name__}.{v.name}: unit '{v.unit}' is not in UNITS")
             used.append(v.unit)
@@ -116,7 +116,7 @@ def fmi3_description(adapter: type, name: str, token: str, options: Mapping[str,
             attrs["description"] = v.description
         if v.causality == "output":
             attrs["initial"] = "calculated"
-        if v.kind == "real":
+        if v.kind == "real" and v.unit:  # "" declares no unit (a live stream's channel)
             attrs["unit"] = v.unit
         if v.kind in ("real", "integer"):
             cast = float if v.kind == "real" else int

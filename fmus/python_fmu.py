@@ -42,7 +42,7 @@ from kneecosim.fmus.native_fmu import (
 )
 
 #: What the kneecosim FMUs import at run time (kneecosim itself is bundled in each FMU).
-RUNTIME_PACKAGES = ("numpy", "scipy", "daqp", "control", "pythonfmu")
+RUNTIME_PACKAGES = ("numpy", "scipy", "daqp", "control", "pythonfmu", "pylsl")
 CONFIG_NAME = "kneecosim_loader.txt"
 _LOADER_COMMON = (
     "pyfmu_core.h",

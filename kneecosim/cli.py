@@ -30,6 +30,7 @@ COMMAND_MODULES: list[str] = [
     "kneecosim.tools.report",
     "kneecosim.tools.identify",
     "kneecosim.tools.catalogue",
+    "kneecosim.tools.stream",
 ]
 
 

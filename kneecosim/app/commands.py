@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from kneecosim.app.live import check_streams
 from kneecosim.app.native import add_native_argument, apply_native, native_build_names
 from kneecosim.app.options import (
     ALGORITHMS,
@@ -202,6 +203,7 @@ def _run(args: argparse.Namespace) -> int:
             scenario, load_params_file(Path(params_file), scenario), where=f"--params {params_file}"
         )
     overrides = parse_overrides(args.set or [])
+    check_streams(scenario, overrides)  # live inputs: a stream that is not there is bad input
     out = Path(args.out) if args.out else Path("runs") / scenario.name
     make_output_folder(out)
     claim_output_folder(out)

@@ -81,8 +81,9 @@ def _libc() -> Any:
 _LIBC = _libc()
 
 
-def _absolute_sleep() -> Any:
-    """``sleep_until(deadline_ns)`` on the monotonic clock (``time.monotonic_ns``'s)."""
+def absolute_sleep() -> Any:
+    """(``sleep_until(deadline_ns)`` on the monotonic clock (``time.monotonic_ns``'s), what it
+    uses)."""
     nanosleep = getattr(_LIBC, "clock_nanosleep", None) if os.name == "posix" else None
     if nanosleep is not None and hasattr(time, "CLOCK_MONOTONIC"):
         nanosleep.argtypes = [
@@ -138,7 +139,7 @@ class Pacer:
         self.overruns = dict.fromkeys(multiples, 0)
         self.misses = 0
         self._late_us: list[Any] = [array("d")]
-        self.sleep_until, self.clock = _absolute_sleep()
+        self.sleep_until, self.clock = absolute_sleep()
         self.t0 = self.k0 = self.k_end = 0
         self.wall_ns = 0
         self._last_spent: dict[str, float] = {}
