@@ -44,6 +44,10 @@ ADAPTERS: dict[str, str] = {
     "KneeJointC": "knee_joint:KneeJoint",  # native C (NATIVE_SOURCES), KneeJoint's interface
 }
 
+#: Blocks that need something live to initialise (the inlet: its LSL stream); the tests that
+#: cycle every FMU alone leave them out, tests/test_live.py runs them against a real stream.
+LIVE_FMUS: dict[str, str] = {"LslInlet": "needs a live LSL stream to initialise"}
+
 #: Native C FMUs: name -> C source in fmus/native/; its interface is its ADAPTERS entry's Vars.
 NATIVE_SOURCES: dict[str, str] = {"KneeJointC": "knee_joint.c"}
 
@@ -69,6 +73,8 @@ def build_options(cls: type) -> dict[str, bool]:
     sampled controller) says it cannot handle a variable communication step."""
     options = dict(BUILD_OPTIONS)
     options["canHandleVariableCommunicationStepSize"] = bool(getattr(cls, "VARIABLE_STEP", True))
+    if not getattr(cls, "FMU_STATE", True):  # a live block cannot go back in time
+        options["canGetAndSetFMUstate"] = options["canSerializeFMUstate"] = False
     return options
 
 

@@ -1,19 +1,21 @@
 """LslInlet FMU: the channels of a live Lab Streaming Layer stream as FMU outputs.
 
-At initialisation the block finds the stream by name (waiting at most ``connect_timeout``); it
-opens it at its first step, so a replay that waits for its first consumer starts with the run.
-Each step takes what has arrived and outputs one sample by its ``policy``:
+At initialisation the block finds the stream by name (waiting at most ``connect_timeout``),
+measures the source's clock offset once (LSL time correction: 0 on one machine) and opens the
+stream. At the first step, of what came while the system initialised only the newest sample is
+used (the others count in ``skipped``). Then each step takes what has arrived and outputs one
+sample by its ``policy``:
 
 - ``queue`` (default): samples are used one per step, in order, none skipped: a burst waits in
-  the queue (the step after step), which holds at most ``max_backlog`` seconds of stream time;
+  the queue (used step after step), which holds at most ``max_backlog`` seconds of stream time;
   beyond that the oldest are dropped and counted in ``skipped``;
-- ``latest``: each step uses the newest sample; the older ones of a burst are counted in
-  ``skipped``.
+- ``latest``: each step uses the newest sample; the older ones of a burst count in ``skipped``.
 
 A step with no new sample (a late sample, or none yet) holds the last value and counts one in
-``holds``. A stream that stops fails the step: its outlet closed (LSL reports it lost), or no
-sample came for ``stall_timeout`` seconds of wall time; the message says after which sample,
-at what LSL time, and how long ago.
+``holds``. A stream that stops fails the step once the queue is empty: its outlet closed (LSL
+reports it lost), or no sample came for ``stall_timeout`` seconds of wall time (before the
+first: ``connect_timeout``); the message says after which sample, at what LSL time, and how
+long ago. ``sample_time`` is the sample's LSL time stamp on this machine's clock.
 
 Outputs are sample-and-hold (set in the step, held until the next): no direct dependency.
 """
@@ -46,6 +48,7 @@ class LslInlet(BlockAdapter):
         "outputs value_1..value_8, one sample per step ('queue': in order, bursts queued up to "
         "max_backlog; 'latest': the newest), holding the last value when none is new."
     )
+    FMU_STATE = False  # live: a saved state cannot bring the stream back
     VARIABLES = (
         Var("stream_name", "parameter", DEFAULT_EMG_STREAM, description="LSL stream name"),
         Var("stream_type", "parameter", "", description="LSL stream type ('' = any)"),
@@ -100,10 +103,9 @@ class LslInlet(BlockAdapter):
             raise ValueError(f"policy '{self.policy}': one of {', '.join(POLICIES)}")
         lsl = pylsl()
         found = find_stream(self.stream_name, self.connect_timeout, self.stream_type)
-        self._inlet = lsl.StreamInlet(
-            found, max_buflen=360, recover=False, processing_flags=lsl.proc_clocksync
-        )
-        labels, _ = channel_labels(self._inlet.info(max(1.0, self.connect_timeout)))
+        self._inlet = lsl.StreamInlet(found, max_buflen=360, recover=False)
+        wait = max(1.0, self.connect_timeout)
+        labels, _ = channel_labels(self._inlet.info(wait))
         wanted = split_list(self.channels)
         if len(wanted) > N_VALUES:
             raise ValueError(f"channels: at most {N_VALUES} labels, got {len(wanted)}")
@@ -115,17 +117,16 @@ class LslInlet(BlockAdapter):
             )
         self._index = [labels.index(w) for w in wanted] or list(range(min(N_VALUES, len(labels))))
         self._names = [f"value_{k + 1}" for k in range(len(self._index))]
-        self._open_at_first_step, self._lost = True, False
+        # the source's clock to this machine's, measured once (0 on one machine)
+        self._correction = self._inlet.time_correction(wait)
+        self._inlet.open_stream(wait)
+        self._opened = time.monotonic()
+        self._first_step, self._lost = True, False
         self._lost_error, self._clock = lsl.util.LostError, lsl.local_clock
         self._queue: deque = deque()
-        self._last_new = self._opened = 0.0
+        self._last_new = 0.0
         self._last_stamp = 0.0
         self.samples = self.holds = self.skipped = 0.0
-
-    def _open(self) -> None:
-        self._inlet.open_stream(max(1.0, self.connect_timeout))
-        self._open_at_first_step = False
-        self._opened = time.monotonic()
 
     def _stopped(self, why: str) -> StreamStopped:
         if not self.samples:
@@ -138,22 +139,25 @@ class LslInlet(BlockAdapter):
     def _pull(self) -> None:
         """Move what has arrived into the queue (pull_sample: cheaper than a chunk's buffers);
         a lost stream is remembered, its samples still queued are used first."""
-        inlet, queue = self._inlet, self._queue
+        inlet, queue, correction = self._inlet, self._queue, self._correction
         try:
             for _ in range(inlet.samples_available()):
                 values, stamp = inlet.pull_sample(0.0)
                 if stamp is None:
                     break
-                queue.append((stamp, values))
+                queue.append((stamp + correction, values))
         except self._lost_error:
             self._lost = True
 
     def advance(self, t: float, h: float) -> None:
-        if self._open_at_first_step:
-            self._open()
         if not self._lost:
             self._pull()
         queue, sample = self._queue, None
+        if self._first_step:  # what came while the system initialised: only the newest is used
+            self._first_step = False
+            while len(queue) > 1:
+                queue.popleft()
+                self.skipped += 1
         if queue:
             if self.policy == "latest":
                 self.skipped += len(queue) - 1

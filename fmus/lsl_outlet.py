@@ -3,8 +3,9 @@
 The stream (created at initialisation, so consumers can connect before the run) has channel
 ``sim_time`` (s: the communication point the inputs were set for, the step's start) followed by
 one channel per label of ``labels`` (inputs value_1.. in order, with ``units``); each sample is
-stamped with the LSL clock (``pylsl.local_clock``) when it is pushed. The outlet closes when the
-instance terminates or is freed.
+stamped with the LSL clock (``pylsl.local_clock``) when it is pushed. With
+``wait_for_consumer`` the initialisation waits for a first consumer (so that it gets every
+sample). The outlet closes when the instance terminates or is freed.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ class LslOutlet(BlockAdapter):
         "Live output: inputs value_1..value_8 published as a Lab Streaming Layer stream, one "
         "sample per step (channel sim_time, then one per label), stamped with the LSL clock."
     )
+    FMU_STATE = False  # live: a saved state cannot bring the stream back
     VARIABLES = (
         Var("stream_name", "parameter", DEFAULT_COMMAND_STREAM, description="LSL stream name"),
         Var("stream_type", "parameter", "Control", description="LSL stream type"),
@@ -33,6 +35,16 @@ class LslOutlet(BlockAdapter):
             "is the number of published inputs)",
         ),
         Var("units", "parameter", "", description="Their units, comma-separated"),
+        Var(
+            "wait_for_consumer",
+            "parameter",
+            0.0,
+            "s",
+            "Longest wait at initialisation for a first consumer (e.g. the device driver that "
+            "reads the command; 0: none), so that it gets every sample",
+            0.0,
+            3600.0,
+        ),
         *(
             Var(f"value_{k}", "input", 0.0, "", f"Published as channel {k} (after sim_time)")
             for k in range(1, N_VALUES + 1)
@@ -56,6 +68,13 @@ class LslOutlet(BlockAdapter):
             f"kneecosim-{os.getpid()}-{self.instance_name}",
         )
         self._outlet = pylsl().StreamOutlet(info)
+        if self.wait_for_consumer > 0 and not self._outlet.wait_for_consumers(
+            self.wait_for_consumer
+        ):
+            raise TimeoutError(
+                f"no consumer of LSL stream '{self.stream_name}' within "
+                f"{self.wait_for_consumer:g} s (wait_for_consumer)"
+            )
         self._names = [f"value_{k}" for k in range(1, len(labels) + 1)]
         self._clock = pylsl().local_clock
         self.published = 0.0

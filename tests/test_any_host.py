@@ -20,7 +20,7 @@ import fmpy
 import numpy as np
 import pytest
 
-from kneecosim.fmus.build import ADAPTERS, NATIVE_SOURCES, build_all, build_script_fmu
+from kneecosim.fmus.build import ADAPTERS, LIVE_FMUS, NATIVE_SOURCES, build_all, build_script_fmu
 from kneecosim.fmus.host_check import run_in_c_host
 from kneecosim.fmus.native_fmu import find_compiler
 from kneecosim.orchestration.master.fmi import FmiError, FmuFile, Slave
@@ -28,7 +28,7 @@ from kneecosim.tools.host_cycles import AWKWARD, run_cycles
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 
-PYTHON_FMUS = sorted(n for n in ADAPTERS if n not in NATIVE_SOURCES)  # every Python block
+PYTHON_FMUS = sorted(n for n in ADAPTERS if n not in NATIVE_SOURCES and n not in LIVE_FMUS)
 CYCLES = 3  # per FMU and host in the suite; bench/bench_hosts.py runs 100 / 20 / 20
 
 

@@ -19,7 +19,7 @@ import fmpy
 import pytest
 from fmpy.fmi2 import FMU2Slave
 
-from kneecosim.fmus.build import ADAPTERS, build_fmu
+from kneecosim.fmus.build import ADAPTERS, LIVE_FMUS, build_fmu
 from kneecosim.fmus.native_fmu import build_c_fmu, find_compiler
 
 needs_cc = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
@@ -104,7 +104,7 @@ def build_dir(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("deps")
 
 
-@pytest.mark.parametrize("name", sorted(ADAPTERS))
+@pytest.mark.parametrize("name", sorted(set(ADAPTERS) - set(LIVE_FMUS)))
 def test_declared_dependencies_are_what_get_computes(name, fmu_dir):
     violations, changes = dependency_violations(build_fmu(name, fmu_dir))
     assert violations == []

@@ -15,7 +15,13 @@ from pathlib import Path
 import fmpy
 import pytest
 
-from kneecosim.fmus.build import ADAPTERS, NATIVE_SOURCES, build_fmu, build_script_fmu
+from kneecosim.fmus.build import (
+    ADAPTERS,
+    NATIVE_SOURCES,
+    adapter_class,
+    build_fmu,
+    build_script_fmu,
+)
 from kneecosim.fmus.native_fmu import find_compiler
 from kneecosim.orchestration.master.fmi import FmuFile, Slave
 
@@ -125,7 +131,10 @@ def check_round_trips(path: Path) -> list[list[str]]:
         fmu.cleanup()
 
 
-@pytest.mark.parametrize("name", sorted(ADAPTERS))
+# live blocks declare no state (canGetAndSetFMUstate false): a stream cannot go back in time
+@pytest.mark.parametrize(
+    "name", sorted(n for n in ADAPTERS if getattr(adapter_class(n), "FMU_STATE", True))
+)
 def test_state_round_trip_is_bit_identical(name, build_dir):
     if name in NATIVE_SOURCES and find_compiler() is None:
         pytest.skip("no C compiler on this machine: the native FMU cannot be built")

@@ -18,7 +18,7 @@ import pytest
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
-from kneecosim.fmus.build import ADAPTERS, NATIVE_SOURCES, build_fmu
+from kneecosim.fmus.build import ADAPTERS, LIVE_FMUS, NATIVE_SOURCES, build_fmu
 from kneecosim.fmus.native_fmu import build_c_fmu, find_compiler
 from kneecosim.models import knee
 from kneecosim.models.parameters import FES_HEALTHY
@@ -34,7 +34,7 @@ def build_dir(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("fmus")
 
 
-@pytest.mark.parametrize("name", sorted(ADAPTERS))
+@pytest.mark.parametrize("name", sorted(set(ADAPTERS) - set(LIVE_FMUS)))
 def test_each_fmu_runs_alone_in_fmpy_simulate_fmu(name, build_dir):
     if name in NATIVE_SOURCES and find_compiler() is None:
         pytest.skip("no C compiler on this machine: the native FMU cannot be built")

@@ -99,11 +99,14 @@ def test_every_variable_has_a_unit_and_a_description(name, build_dir):
     assert md.description and len(md.description) > 20
     # a Python FMU needs an installed Python (an execution environment outside the FMU)
     assert md.coSimulation.needsExecutionTool is (name not in NATIVE_SOURCES)
-    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    # every block saves its state but a live one (a stream cannot go back in time)
+    state = getattr(adapter_class(name), "FMU_STATE", True)
+    assert md.coSimulation.canGetAndSetFMUstate is md.coSimulation.canSerializeFMUstate is state
     units = {u.name: u for u in md.unitDefinitions}
+    declared = {v.name: v for v in adapter_class(name).VARIABLES}
     for v in md.modelVariables:
         assert v.description, f"{name}.{v.name} has no description"
-        if v.type == "Real":
+        if v.type == "Real" and declared[v.name].unit != "":  # "": a live stream's channel
             assert v.unit, f"{name}.{v.name}: a Real without unit (dimensionless is '1')"
             assert v.unit in units, f"{name}.{v.name}: unit {v.unit} not in UnitDefinitions"
     for unit in units.values():
@@ -123,7 +126,7 @@ def test_variables_match_the_adapter_declarations(name, build_dir):
         assert sv.causality == var.causality
         assert sv.variability == var.variability
         if var.kind == "real":
-            assert sv.unit == var.unit
+            assert sv.unit == (var.unit or None)  # "": no unit declared
             assert (None if sv.min is None else float(sv.min)) == var.min
             assert (None if sv.max is None else float(sv.max)) == var.max
         if var.causality == "output":

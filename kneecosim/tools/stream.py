@@ -5,8 +5,8 @@ or any CSV file with a header and a time column (``time`` or ``t``, seconds; a h
 ``name [unit]`` gives the channel's unit). Each sample is pushed at its own time after the
 start, on absolute deadlines of the monotonic clock (no drift); the stream's description names
 every channel and its unit. By default the replay starts when the first consumer connects (an
-inlet: ``aan_live``'s, whose default stream name is this command's) and ends after the last
-sample, closing the stream.
+inlet: ``aan_live``'s, whose default stream name is this command's) and ends 0.2 s after the
+last sample, closing the stream (its inlets see it lost).
 """
 
 from __future__ import annotations
@@ -26,6 +26,8 @@ from kneecosim.orchestration.master.pacing import absolute_sleep
 
 _UNIT = re.compile(r"^(.*?)\s*[\[(]([^\])]*)[\])]\s*$")
 TIME_COLUMNS = ("time", "t")
+#: How long the stream stays open after its last sample, so that its inlets receive it.
+LINGER_NS = 200_000_000
 
 
 @dataclass
@@ -138,6 +140,7 @@ def replay(
         sleep_until(int(offsets[k]))
         outlet.push_sample(values[k])
     say(f"sent {n} samples in {(time.monotonic_ns() - t0) * 1e-9:.3f} s")
+    sleep_until(time.monotonic_ns() + LINGER_NS)  # the last samples reach the inlets
     del outlet  # the stream closes: its inlets see it lost
     return n
 
