@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
-KNEECOSIM = [sys.executable, "-c", "import sys; from kneecosim.cli import main; sys.exit(main())"]
+KNEECOSIM = [sys.executable, "-m", "kneecosim.cli"]
 FLOOR_C = r"""
 #define _POSIX_C_SOURCE 200112L
 #include <stdint.h>

@@ -28,7 +28,7 @@ from kneecosim.models.parameters import AAN_IDENTIFIED
 from kneecosim.models.uci_emg import read_uci, shipped_recordings
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
-STREAM = [sys.executable, "-c", "import sys; from kneecosim.cli import main; sys.exit(main())"]
+STREAM = [sys.executable, "-m", "kneecosim.cli"]
 
 
 def unique(tag: str) -> str:

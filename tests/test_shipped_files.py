@@ -14,6 +14,7 @@ import math
 import re
 import subprocess
 import sys
+import uuid
 
 import pytest
 
@@ -38,6 +39,23 @@ def kneecosim(*argv: str) -> subprocess.CompletedProcess[str]:
     )
 
 
+def live_inputs(scenario: Scenario) -> tuple[list[str], subprocess.Popen | None]:
+    """For a scenario with LSL inlets: ``kneecosim stream`` of the UCI excerpt under a name of
+    this test's own (every inlet reads it, every outlet publishes under its own), and the
+    options that pace the run and name the streams; nothing for any other scenario."""
+    inlets = [n for n, c in scenario.components.items() if c.fmu == "LslInlet"]
+    if not inlets:
+        return [], None
+    stream = f"kneecosim-test-{uuid.uuid4().hex[:12]}"
+    options = ["--realtime"]
+    for name, comp in scenario.components.items():
+        if comp.fmu in ("LslInlet", "LslOutlet"):
+            suffix = "" if comp.fmu == "LslInlet" else f"-{name}"
+            options += ["--set", f"{name}.stream_name={stream}{suffix}"]
+    cmd = [sys.executable, "-m", "kneecosim.cli", "stream", "5Nsen", "--name", stream]
+    return options, subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
 @pytest.mark.parametrize("name", sorted(shipped_scenarios()))
 def test_every_shipped_scenario_runs_from_the_command_line(name, tmp_path, fmu_dir, resolve):
     path = shipped_scenarios()[name]
@@ -47,7 +65,13 @@ def test_every_shipped_scenario_runs_from_the_command_line(name, tmp_path, fmu_d
     stop = reduced_stop_time(scenario)
     out = tmp_path / name
     argv = ["run", name, "--stop-time", repr(stop), "--out", str(out), "--quiet"]
-    proc = kneecosim(*argv, "--build-dir", str(fmu_dir))
+    live, replay = live_inputs(scenario)  # a live scenario runs paced against a replay
+    try:
+        proc = kneecosim(*argv, *live, "--build-dir", str(fmu_dir))
+    finally:
+        if replay is not None:
+            replay.kill()
+            replay.communicate()
     assert proc.returncode == 0, proc.stderr[-2000:]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "ok"
