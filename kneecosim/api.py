@@ -133,6 +133,7 @@ def run(
     build_dir: str | Path | None = None,
     progress: bool = True,
     stepping: str = "auto",
+    realtime: float = 0.0,
 ) -> Result:
     """Run a scenario and return its :class:`Result`.
 
@@ -161,6 +162,10 @@ def run(
         (``kneecosim.orchestration.master.step_kernel``), else in the Python loop; ``"python"``: the
         Python loop (the reference); ``"compiled"``: the kernel (a failed run if it cannot).
         The summary's ``stepping`` says which ran, and why not the kernel.
+    realtime : float
+        Pace the run to the wall clock at this factor (simulated seconds per wall second, the
+        CLI's ``--realtime-factor``); 0: as fast as it goes. The summary's ``realtime`` gives
+        each step's lateness, the deadline misses and the overruns per instance.
 
     Returns
     -------
@@ -168,8 +173,13 @@ def run(
         A failed run is a Result too (``result.ok`` is False, ``result.summary["message"]``
         and ``["fmu_log"]`` say why); bad input raises.
     """
+    from kneecosim.orchestration.master.pacing import Realtime
     from kneecosim.orchestration.outputs.metrics import criteria_for_case
     from kneecosim.orchestration.runner import run_scenario, run_single
+
+    if not (realtime >= 0 and realtime != float("inf")):
+        raise UsageError(f"realtime={realtime}: a factor >= 0 (0: not paced)")
+    pace = Realtime(float(realtime)) if realtime > 0 else None
 
     options = RunOptions(
         start_time=start_time,
@@ -187,11 +197,15 @@ def run(
     if out is not None:
         folder = Path(out)
         make_output_folder(folder)
-        summary = run_scenario(sc, folder, resolve, overrides, progress=progress, stepping=stepping)
+        summary = run_scenario(
+            sc, folder, resolve, overrides, progress=progress, stepping=stepping, realtime=pace
+        )
         return _read_back(sc, summary, folder)
     if not sc.cases:
         sc = apply_overrides(sc, overrides)
-        summary, data = run_single(sc, None, resolve, progress=progress, stepping=stepping)
+        summary, data = run_single(
+            sc, None, resolve, progress=progress, stepping=stepping, realtime=pace
+        )
         return Result(sc, summary, data)
     cases: dict[str, Result] = {}
     for case in sc.cases:  # as run_scenario: the case's set, then ``set``
@@ -199,7 +213,9 @@ def run(
         one = apply_overrides(one, overrides).renamed(f"{sc.name}/{case.name}")
         # the case's own criteria, as run_scenario chooses them (``cases = [...]`` in a criterion)
         one = one.model_copy(update={"criteria": criteria_for_case(one.criteria, case.name)})
-        summary, data = run_single(one, None, resolve, progress=progress, stepping=stepping)
+        summary, data = run_single(
+            one, None, resolve, progress=progress, stepping=stepping, realtime=pace
+        )
         summary.update(case=case.name, label=case.display)
         if case.law is not None:
             summary.update(law=case.law, note=case.note)

@@ -87,3 +87,14 @@ def test_bad_pacing_options_are_bad_input(tmp_path, capsys):
         assert code == 2
         err = capsys.readouterr().err
         assert bad[0] in err
+
+
+def test_the_api_paces_too(tmp_path):
+    import kneecosim
+
+    (tmp_path / "paced.toml").write_text(PACED)
+    result = kneecosim.run(tmp_path / "paced.toml", stop_time=0.2, progress=False, realtime=1.0)
+    rt = result.summary["realtime"]
+    assert result.ok and rt["steps"] == 200 and rt["wall_time"] >= 0.199
+    with pytest.raises(kneecosim.errors.UsageError, match="realtime=-1"):
+        kneecosim.run(tmp_path / "paced.toml", stop_time=0.2, progress=False, realtime=-1)
