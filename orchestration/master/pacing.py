@@ -21,7 +21,8 @@ What is measured, per base step:
 - an **overrun** of an instance: its own doStep took longer (wall time) than its communication
   step divided by the factor, counted per instance.
 
-Opt-in, where the OS allows: ``SCHED_FIFO`` for the stepping thread and ``mlockall`` of the
+While paced, Python's cyclic garbage collector is paused (no collection pause inside a step;
+reference counting still frees memory). Opt-in, where the OS allows: ``SCHED_FIFO`` for the stepping thread and ``mlockall`` of the
 process's memory; the summary says whether each was granted or why it was refused. Both are
 given back when the run ends.
 """
@@ -30,6 +31,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import gc
 import os
 import time
 from array import array
@@ -156,6 +158,9 @@ class Pacer:
         if opts.lock_memory:
             self.memory_lock = self._ask_lock()
         self._last_spent = dict(spent)
+        if gc.isenabled():  # no collection pause inside a step (reference counting still frees)
+            gc.disable()
+            self._restore.append(gc.enable)
         self.k0 = k0
         self.t0 = time.monotonic_ns()
 
@@ -193,7 +198,7 @@ class Pacer:
         for restore in reversed(self._restore):
             try:
                 restore()
-            except OSError:
+            except OSError:  # a policy or lock the OS will not give back: nothing to undo
                 pass
         self._restore.clear()
 
