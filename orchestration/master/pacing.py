@@ -22,9 +22,9 @@ What is measured, per base step:
   step divided by the factor, counted per instance.
 
 While paced, Python's cyclic garbage collector is paused (no collection pause inside a step;
-reference counting still frees memory). Opt-in, where the OS allows: ``SCHED_FIFO`` for the stepping thread and ``mlockall`` of the
-process's memory; the summary says whether each was granted or why it was refused. Both are
-given back when the run ends.
+reference counting still frees memory). Opt-in, where the OS allows: ``SCHED_FIFO`` for the
+stepping thread and ``mlockall`` of the process's memory; the summary says whether each was
+granted or why it was refused. All is given back when the run ends.
 """
 
 from __future__ import annotations
