@@ -233,18 +233,10 @@ def run_scenario(
     ``stepping`` and ``realtime`` as for :func:`run_single`."""
     overrides = overrides or {}
     wall0 = time.perf_counter()
+    how = (progress, abandon_hung_steps, output_format, stepping, realtime)  # run_single's
     if not scenario.cases:
         sc = apply_overrides(scenario, overrides)
-        summary, data = run_single(
-            sc,
-            out_dir,
-            resolve_fmu,
-            progress,
-            abandon_hung_steps,
-            output_format,
-            stepping,
-            realtime,
-        )
+        summary, data = run_single(sc, out_dir, resolve_fmu, *how)
         ok = summary["status"] in ENDED_NORMALLY
         runs = [(sc.name, data)] if ok or len(data["time"]) > 1 else []
     else:
@@ -253,16 +245,7 @@ def run_scenario(
             sc = apply_overrides(scenario, case.set, where=f"case '{case.name}'")
             sc = apply_overrides(sc, overrides).renamed(f"{scenario.name}/{case.name}")
             sc = sc.model_copy(update={"criteria": criteria_for_case(sc.criteria, case.name)})
-            case_summary, data = run_single(
-                sc,
-                out_dir / case.name,
-                resolve_fmu,
-                progress,
-                abandon_hung_steps,
-                output_format,
-                stepping,
-                realtime,
-            )
+            case_summary, data = run_single(sc, out_dir / case.name, resolve_fmu, *how)
             case_summary["case"] = case.name
             case_summary["label"] = case.display
             if case.law is not None:
