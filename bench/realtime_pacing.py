@@ -15,6 +15,9 @@
 4. ``kneecosim run aan_assist --case realistic --realtime`` with the Python FMUs: the same
    figures, the mean wall time per step of each block and its overruns: the limiting block is
    the one with the largest mean step.
+5. Loopback through LSL: ``kneecosim stream 5Nsen`` and ``kneecosim run aan_live --native
+   --realtime`` against it, a listener on the command stream: latency from each EMG sample's
+   stamp to the published command's (p50 / p99 / max), the inlet's holds and skips.
 
 The machine is shared: the load average (``os.getloadavg``) is printed before and after each
 part, beside its figures.
@@ -124,6 +127,50 @@ def libcosim_paced(ssp: Path, stop: float) -> str:
     )
 
 
+def loopback(tmp: Path, stop: float, fifo: list[str]) -> str:
+    import threading
+
+    from kneecosim.fmus.lsl_link import find_stream, pylsl
+
+    emg, command = f"bench-emg-{os.getpid()}", f"bench-command-{os.getpid()}"
+    replay = subprocess.Popen([*KNEECOSIM, "stream", "5Nsen", "--name", emg, "--duration",
+                               str(stop + 1)], stderr=subprocess.DEVNULL)  # fmt: skip
+    got: list[tuple[list[float], float]] = []
+
+    def listen() -> None:
+        lsl = pylsl()
+        inlet = lsl.StreamInlet(find_stream(command, 60.0), recover=False)
+        inlet.open_stream(30.0)
+        while True:
+            try:
+                values, stamp = inlet.pull_sample(1.0)
+            except lsl.util.LostError:
+                return
+            if stamp is not None:
+                got.append((values, stamp))
+
+    thread = threading.Thread(target=listen, daemon=True)
+    thread.start()
+    sets = [f"emg_in.stream_name={emg}", f"command_out.stream_name={command}",
+            "command_out.wait_for_consumer=30"]  # fmt: skip
+    runs = ["aan_live", "--native", "--realtime", "--stop-time", str(stop), *fifo]
+    case, _ = kneecosim_run([*runs, *[a for s in sets for a in ("--set", s)]], tmp / "live")
+    thread.join(timeout=30)
+    replay.wait(timeout=30)
+    emg_time = np.array([v[3] for v, _ in got])
+    stamps = np.array([t for _, t in got])
+    latency_ms = 1e3 * (stamps - emg_time)[emg_time > 0]
+    p50, p99, top = np.percentile(latency_ms, [50, 99, 100])
+    import pandas as pd
+
+    last = pd.read_csv(tmp / "live" / "results.csv").iloc[-1]
+    return (
+        f"{paced_line(case, stop)}\n- {len(got)} commands received; EMG sample -> published "
+        f"command latency p50 {p50:.3f} ms, p99 {p99:.3f} ms, max {top:.3f} ms; inlet holds "
+        f"{int(last['emg_in.holds'])}, skipped {int(last['emg_in.skipped'])}"
+    )
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--stop-time", type=float, default=5.0)
@@ -188,6 +235,8 @@ def main() -> int:
             )
 
         part("4. aan_assist (realistic) with the Python FMUs", aan)
+        part("5. LSL loopback: aan_live --native --realtime against kneecosim stream",
+             lambda: loopback(tmp, stop, fifo))  # fmt: skip
     out = REPO / "bench" / "results" / "realtime_pacing.md"
     out.parent.mkdir(exist_ok=True)
     out.write_text("\n".join(lines))
