@@ -66,6 +66,8 @@ LOG = logging.getLogger(__name__)
 STEPPING = ("auto", "python", "compiled")
 #: Most base steps one kernel call takes: Ctrl-C, rows to the results file, every ~1 ms.
 SEGMENT_STEPS = 1000
+#: Longest wall time of one paced kernel call, s (a slow-motion run still answers Ctrl-C).
+PACED_SEGMENT_S = 0.1
 
 
 # -- what the kernel can run ---------------------------------------------------------------------
@@ -192,6 +194,8 @@ class StepKernel:
         kernel waits for each step's release (its figures go to the pacer)."""
         system, plan, run = self.system, self.plan, self.run
         late = self._pace(pacer)
+        # paced, a segment lasts at most PACED_SEGMENT_S of wall time (Ctrl-C is checked between)
+        paced_steps = max(1, int(PACED_SEGMENT_S * 1e9 / pacer.period_ns)) if pacer else n_steps
         start, base = system.scenario.start_time, system.scenario.step
         watch, stop, where = guard.watch, guard.stop, crash_guard.STEP_CELL
         calls = [(o.every, o.stepped) for o in observers]
@@ -208,7 +212,7 @@ class StepKernel:
                 watch[1] = "event"
                 where[0], where[1] = t, crash_guard.IN_EVENT
                 next_change = apply_due(manipulators, t)
-            end = min(n_steps, k + SEGMENT_STEPS)
+            end = min(n_steps, k + SEGMENT_STEPS, k + paced_steps)
             for every in stops:  # stop where another observer is due (or a streamed row)
                 end = min(end, (k // every + 1) * every)
             plan.k = k
