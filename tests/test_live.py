@@ -14,17 +14,19 @@ import sys
 import threading
 import uuid
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
 import pytest
 
 from kneecosim.cli import main
+from kneecosim.fmus.emg_torque_estimator import MUSCLE_PARAMETERS, muscle_params_from_vars
 from kneecosim.fmus.lsl_link import find_stream, pylsl
 from kneecosim.fmus.native_fmu import find_compiler
 from kneecosim.models.emg_estimator import UCI_CHANNEL_MAP, EmgTorqueEstimator
-from kneecosim.models.geometry import SEATED
-from kneecosim.models.parameters import AAN_IDENTIFIED
+from kneecosim.models.geometry import MUSCLE_NAMES, SEATED
+from kneecosim.models.parameters import AAN_LITERATURE
 from kneecosim.models.uci_emg import read_uci, shipped_recordings
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
@@ -117,8 +119,12 @@ def test_loopback_delivers_every_sample_in_order_and_estimates_as_offline(tmp_pa
     # the estimator's torque against the offline estimate on the same samples (first use of
     # each, with the knee state the live estimator read at that step)
     est = load_scenario_parameters("estimator")
+    assert est["muscle_set"] == "literature" and est["channel_map"] == "0,2,2,2,3,3,1,1"
+    names = [f"{n}_{m}" for n in MUSCLE_PARAMETERS for m in MUSCLE_NAMES]
+    overrides = {name: est.get(name, 0.0) for name in names}
+    muscles = muscle_params_from_vars(SimpleNamespace(**overrides), AAN_LITERATURE)
     offline = EmgTorqueEstimator(
-        AAN_IDENTIFIED, SEATED, UCI_CHANNEL_MAP,
+        muscles, SEATED, UCI_CHANNEL_MAP,
         mvc=[est[f"mvc_{k}"] for k in range(1, 5)], rest=[est[f"rest_{k}"] for k in range(1, 5)],
     )  # fmt: skip
     new = np.flatnonzero(np.diff(used, prepend=0) == 1)
