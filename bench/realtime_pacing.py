@@ -163,7 +163,7 @@ def loopback(tmp: Path, stop: float, fifo: list[str]) -> str:
     p50, p99, top = np.percentile(latency_ms, [50, 99, 100])
     import pandas as pd
 
-    last = pd.read_csv(tmp / "live" / "results.csv").iloc[-1]
+    last = pd.read_csv(tmp / "live" / "live" / "results.csv").iloc[-1]
     return (
         f"{paced_line(case, stop)}\n- {len(got)} commands received; EMG sample -> published "
         f"command latency p50 {p50:.3f} ms, p99 {p99:.3f} ms, max {top:.3f} ms; inlet holds "

@@ -100,8 +100,8 @@ def test_loopback_delivers_every_sample_in_order_and_estimates_as_offline(tmp_pa
     err = stopped(stream)
     assert code == 0, capsys.readouterr().err
     assert "sent 5000 samples" in err
-    data = pd.read_csv(tmp_path / "out" / "results.csv")
-    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    data = pd.read_csv(tmp_path / "out" / "live" / "results.csv")
+    summary = json.loads((tmp_path / "out" / "live" / "summary.json").read_text())
     rec = read_uci(shipped_recordings()["5Nsen"])
 
     # in order, none lost: each row's values are the recording's sample number
@@ -168,12 +168,12 @@ def test_a_stream_that_stops_mid_run_fails_with_whole_rows_and_says_when(tmp_pat
     code = live_run(tmp_path, emg, command, 3.0)
     err = stopped(stream)
     assert code == 1 and "sent 500 samples" in err
-    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    summary = json.loads((tmp_path / "out" / "live" / "summary.json").read_text())
     assert summary["status"] == "failed" and summary["failed_instance"] == "emg_in"
     assert f"LSL stream '{emg}' was lost (its outlet closed) after sample" in summary["message"]
-    text = (tmp_path / "out" / "results.csv").read_text()
+    text = (tmp_path / "out" / "live" / "results.csv").read_text()
     assert text.endswith("\n")
-    data = pd.read_csv(tmp_path / "out" / "results.csv")
+    data = pd.read_csv(tmp_path / "out" / "live" / "results.csv")
     assert len(data) > 100 and not data.isna().any().any()
     assert data["time"].iloc[-1] == pytest.approx(summary["failed_time"], abs=2e-3)
     assert data["emg_in.samples"].iloc[-1] + data["emg_in.skipped"].iloc[-1] == 500
