@@ -48,6 +48,9 @@ ADAPTERS: dict[str, str] = {
 #: cycle every FMU alone leave them out, tests/test_live.py runs them against a real stream.
 LIVE_FMUS: dict[str, str] = {"LslInlet": "needs a live LSL stream to initialise"}
 
+#: Blocks with no native twin, by design: they talk Lab Streaming Layer through pylsl.
+NO_NATIVE_TWIN = ("LslInlet", "LslOutlet")
+
 #: Native C FMUs: name -> C source in fmus/native/; its interface is its ADAPTERS entry's Vars.
 NATIVE_SOURCES: dict[str, str] = {"KneeJointC": "knee_joint.c"}
 

@@ -179,7 +179,8 @@ def test_orthosis_motor_twin_refuses_a_delay_above_its_declared_maximum(pair):
 
 def test_every_python_block_has_a_native_twin():
     """A new block without a twin fails here (``--native`` would leave it in Python)."""
-    from kneecosim.fmus.build import ADAPTERS, NATIVE_SOURCES
+    from kneecosim.fmus.build import ADAPTERS, NATIVE_SOURCES, NO_NATIVE_TWIN
     from kneecosim.fmus.native_twins import native_swaps
 
-    assert set(native_swaps()) == {n for n in ADAPTERS if n not in NATIVE_SOURCES}
+    python = {n for n in ADAPTERS if n not in NATIVE_SOURCES and n not in NO_NATIVE_TWIN}
+    assert set(native_swaps()) == python
