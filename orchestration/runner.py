@@ -9,12 +9,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from kneecosim.orchestration.guard import crash_guard
-from kneecosim.orchestration.guard.limits import plan_recording
+from kneecosim.orchestration.guard.limits import expected_rows, plan_recording
 from kneecosim.orchestration.master.loading import FmuResolver
 from kneecosim.orchestration.master.outcome import RunResult
 from kneecosim.orchestration.master.pacing import Realtime
 from kneecosim.orchestration.master.system import System
+from kneecosim.orchestration.master.wiring import check_without_instantiating
 from kneecosim.orchestration.outputs.formats import describe_columns, write_outputs
 from kneecosim.orchestration.outputs.metrics import (
     MetricError,
@@ -23,6 +26,7 @@ from kneecosim.orchestration.outputs.metrics import (
     evaluate_criteria,
 )
 from kneecosim.orchestration.outputs.recorder import Recorder, write_summary
+from kneecosim.orchestration.outputs.run_folder import prepare_output_folder, seal_output_folder
 from kneecosim.orchestration.scenario.schema import (
     Scenario,
     ScenarioError,
@@ -153,9 +157,9 @@ def run_single(
     with results.json, the units of every column (see ``output_formats``). ``stepping``:
     "auto" steps in the compiled kernel when every FMU is native (``step_kernel``), "python"
     forces the Python loop (the reference), "compiled" the kernel (an error if it cannot).
-    ``realtime`` paces the run to the wall clock (:mod:`~.master.pacing`; the summary's
-    ``realtime`` says how well).
     """
+    # before the FMUs load: a crash while instantiating one names it, and leaves a summary
+    crash_guard.announce_run(scenario, out_dir, [], list(scenario.components), False)
     system = System(scenario, resolve_fmu, stepping=stepping, realtime=realtime)
     try:
         missing = system.unconnected_inputs
@@ -168,7 +172,9 @@ def run_single(
         check_recorded(scenario, system.recorded_names)
         keep = plan_recording(scenario, len(system.recorded_names), output_format, out_dir)
         streamed = out_dir / "results.csv" if out_dir and output_format == "csv" else None
-        recorder = Recorder(streamed, system.recorded_names, keep=keep)
+        recorder = Recorder(
+            streamed, system.recorded_names, keep=keep, expected_rows=expected_rows(scenario)
+        )
         crash_guard.announce_run(
             scenario, out_dir, recorder.names, list(system.components), streamed is not None
         )
@@ -233,19 +239,68 @@ def run_scenario(
     ``stepping`` and ``realtime`` as for :func:`run_single`."""
     overrides = overrides or {}
     wall0 = time.perf_counter()
-    how = (progress, abandon_hung_steps, output_format, stepping, realtime)  # run_single's
+    planned = case_scenarios(scenario, overrides)
+    for sc in planned.values():  # every case's input checked before anything is written
+        wiring = check_without_instantiating(sc, resolve_fmu)
+        check_recorded(sc, [f"{c}.{v}" for c, v in wiring.record])
+    prepare_output_folder(out_dir, [c.name for c in scenario.cases])
+    try:
+        return _run_planned(
+            scenario,
+            planned,
+            out_dir,
+            resolve_fmu,
+            wall0,
+            (progress, abandon_hung_steps, output_format, stepping, realtime),
+            figure,
+            figure_formats,
+        )
+    finally:
+        seal_output_folder(out_dir)
+
+
+def case_scenarios(scenario: Scenario, overrides: dict[str, Any]) -> dict[str | None, Scenario]:
+    """What each run of ``scenario`` runs: case name -> the case's scenario (its ``set``, then
+    ``overrides``; its own criteria); ``{None: ...}`` for a scenario without cases."""
     if not scenario.cases:
-        sc = apply_overrides(scenario, overrides)
-        summary, data = run_single(sc, out_dir, resolve_fmu, *how)
+        return {None: apply_overrides(scenario, overrides)}
+    planned: dict[str | None, Scenario] = {}
+    for case in scenario.cases:
+        sc = apply_overrides(scenario, case.set, where=f"case '{case.name}'")
+        sc = apply_overrides(sc, overrides).renamed(f"{scenario.name}/{case.name}")
+        planned[case.name] = sc.model_copy(
+            update={"criteria": criteria_for_case(sc.criteria, case.name)}
+        )
+    return planned
+
+
+def _run_planned(
+    scenario: Scenario,
+    planned: dict[str | None, Scenario],
+    out_dir: Path,
+    resolve_fmu: FmuResolver,
+    wall0: float,
+    options: tuple[bool, bool, str, str, Realtime | None],
+    figure: bool,
+    figure_formats: tuple[str, ...],
+) -> dict[str, Any]:
+    progress, abandon_hung_steps, output_format, stepping, realtime = options
+    if not scenario.cases:
+        sc = planned[None]
+        summary, data = run_single(sc, out_dir, resolve_fmu, *options)
         ok = summary["status"] in ENDED_NORMALLY
         runs = [(sc.name, data)] if ok or len(data["time"]) > 1 else []
     else:
         runs, cases = [], []
         for case in scenario.cases:
-            sc = apply_overrides(scenario, case.set, where=f"case '{case.name}'")
-            sc = apply_overrides(sc, overrides).renamed(f"{scenario.name}/{case.name}")
-            sc = sc.model_copy(update={"criteria": criteria_for_case(sc.criteria, case.name)})
-            case_summary, data = run_single(sc, out_dir / case.name, resolve_fmu, *how)
+            sc = planned[case.name]
+            try:
+                case_summary, data = run_single(sc, out_dir / case.name, resolve_fmu, *options)
+            except OSError as exc:  # --out became unwritable between cases: a failed run
+                reason = f"cannot write into {out_dir / case.name}: {exc.strerror or exc}"
+                case_summary = {"scenario": sc.name, "status": "failed", "message": reason}
+                case_summary["fault"] = "write"
+                data = {"time": np.zeros(0)}
             case_summary["case"] = case.name
             case_summary["label"] = case.display
             if case.law is not None:
@@ -275,7 +330,13 @@ def run_scenario(
 
         layout = scenario.plot.layout()
         if summary["status"] in ENDED_NORMALLY:  # the results are written: a failure is a bug
-            summary["figure"] = str(plot_runs(layout, runs, out_dir / "figure.png", figure_formats))
+            try:
+                png = plot_runs(layout, runs, out_dir / "figure.png", figure_formats)
+                summary["figure"] = str(png)
+            except OSError as exc:  # a full disk: the run's outputs are not whole
+                reason = f"cannot write the figure in {out_dir}: {exc.strerror or exc}"
+                warn(reason)
+                summary.update(status="failed", message=reason, fault="write")
         else:
             try:
                 png = plot_runs(layout, runs, out_dir / "figure.png", figure_formats)

@@ -1,4 +1,4 @@
-"""The app layer (issues 11 and 12): layering, exit codes, the Python API, fmpy-style run
+"""The app layer: layering, exit codes, the Python API, fmpy-style run
 options, scenarios by name, FMU messages on a failure, progress bars."""
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ def _imports(path: Path) -> set[str]:
 
 
 def test_orchestration_never_imports_the_app_layer():
-    """Every import, also inside functions; and only the doctor (issue 17) names FMUs."""
+    """Every import, also inside functions; and only the doctor names FMUs."""
     for path in sorted(ORCHESTRATION.glob("*.py")):
         imported = _imports(path)
         up = sorted(n for n in imported if n.startswith(APP_MODULES))
@@ -71,7 +71,12 @@ def test_internal_errors_exit_3_never_2(monkeypatch, tmp_path, capsys):
         raise TypeError("a bug in a metric")
 
     monkeypatch.setattr(runner, "compute_metrics", bad_metric)
-    args = ("run", "fes_step", "--stop-time", "0.05", "--out", str(tmp_path / "b"), "--quiet")
+    knee = tmp_path / "knee.toml"  # a metric whose window holds samples of this short run
+    knee.write_text(
+        '[simulation]\nstop_time = 0.05\nstep = 0.001\n[components.knee]\nfmu = "KneeJoint"\n'
+        '[[metrics]]\nname = "end"\nkind = "final_value"\nsignal = "knee.phi"\n'
+    )
+    args = ("run", str(knee), "--out", str(tmp_path / "b"), "--quiet")
     code, _, err = run_cli(*args, capsys=capsys)
     assert code == 3 and "internal error: TypeError: a bug in a metric" in err, err
 

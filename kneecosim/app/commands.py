@@ -33,7 +33,6 @@ from kneecosim.app.realtime import (
 from kneecosim.app.resolve import check_build_dir, fmu_resolver, known_fmus
 from kneecosim.errors import EXIT_FAILED, EXIT_OK, UsageError, reported
 from kneecosim.orchestration.outputs.run_folder import release_output_folder
-from kneecosim.orchestration.scenario.schema import apply_overrides
 
 #: Run statuses that are no failure (see kneecosim.orchestration.runner.ENDED_NORMALLY).
 ENDED_NORMALLY = ("ok", "terminated")
@@ -188,6 +187,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from kneecosim.orchestration.outputs.formats import OutputFormatError, check_formats
     from kneecosim.orchestration.runner import run_scenario
+    from kneecosim.orchestration.scenario.schema import apply_overrides
 
     figure_formats = tuple(dict.fromkeys(args.figure_format or []))
     try:
@@ -273,6 +273,7 @@ def register_run(sub: Any) -> None:
 
 # -- export-ssp ----------------------------------------------------------------------------------
 def _cmd_export(args: argparse.Namespace) -> int:
+    from kneecosim.orchestration.scenario.schema import apply_overrides
     from kneecosim.orchestration.ssp.read import export_ssp
 
     options = RunOptions(stop_time=args.stop_time, algorithm=args.algorithm)
@@ -280,9 +281,33 @@ def _cmd_export(args: argparse.Namespace) -> int:
     scenario = apply_native(scenario, args.native)
     scenario = apply_overrides(scenario, parse_overrides(args.set or []))
     out = Path(args.out) if args.out else Path(args.scenario).with_suffix(".ssp")
+    _check_ssp_target(out, Path(args.scenario))
     export_ssp(scenario, out, fmu_resolver(args.build_dir, fmi_version=args.fmi))
     print(out)
     return EXIT_OK
+
+
+def _check_ssp_target(out: Path, source: Path) -> None:
+    """export-ssp replaces only a package it wrote before: never its input, a link, or a file
+    of someone else's (exit 2)."""
+    import zipfile
+
+    if out.is_symlink():
+        raise UsageError(f"--out {out}: is a symbolic link; give the package's own path")
+    if not out.exists():
+        return
+    if source.exists() and out.resolve() == source.resolve():
+        raise UsageError(f"--out {out}: is the scenario being exported; choose another --out")
+    try:
+        with zipfile.ZipFile(out) as package:
+            ssd = package.read("SystemStructure.ssd")[:4096].decode("utf-8", "replace")
+    except (OSError, KeyError, zipfile.BadZipFile, ValueError):
+        ssd = ""
+    if 'generationTool="kneecosim' not in ssd:
+        raise UsageError(
+            f"--out {out}: exists and is not an SSP package kneecosim wrote; move it away or "
+            "choose another --out"
+        )
 
 
 def register_export_ssp(sub: Any) -> None:
@@ -313,6 +338,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 0:
         raise UsageError("--workers must be 0 (no Dask: one run after another) or more")
+    if args.samples is not None and args.samples < 1:
+        raise UsageError("--samples must be 1 or more")
     report = sweep(
         args.sweep,
         args.out,
@@ -320,12 +347,16 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         workers=args.workers,
         build_dir=args.build_dir,
         progress=not args.quiet,
+        samples=args.samples,
+        native=True if args.native else None,
     )
     print(
         f"{report.name}: {report.runs} runs, {report.ok} ok, {report.failed} failed, "
         f"{report.pending} not finished ({report.skipped} kept from before); "
         f"results in {report.out}"
     )
+    if report.sensitivity is not None:
+        print(f"{report.name}: sensitivity indices in {report.sensitivity}")
     return EXIT_OK if report.pending == 0 and not report.interrupted else EXIT_FAILED
 
 
@@ -349,5 +380,17 @@ def register_sweep(sub: Any) -> None:
         help="local worker processes (default: all cores; 0: no Dask, one run after another)",
     )
     p.add_argument("--build-dir", type=Path, default=None, help="where the FMUs are built")
+    p.add_argument(
+        "--samples",
+        type=int,
+        default=None,
+        metavar="N",
+        help="replace the file's samples (random draws, or a sobol / morris design's base samples)",
+    )
+    p.add_argument(
+        "--native",
+        action="store_true",
+        help="run every block that has a native C twin as that twin (as native = true does)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_sweep)

@@ -12,7 +12,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from kneecosim.orchestration.guard.safe_archive import FULL
 from kneecosim.orchestration.master.fmi import FmuFile, Slave, Variable
+from kneecosim.orchestration.master.fmu_file import is_unreadable_fmu
+from kneecosim.orchestration.master.instances import acquire
 from kneecosim.orchestration.master.ports import INT_RANGES, Ports
 from kneecosim.orchestration.scenario.schema import Scenario, ScenarioError
 
@@ -31,6 +34,7 @@ class Component:
 
     @property
     def fmi3(self) -> bool:
+        """Whether the component's FMU is an FMI 3.0 one."""
         return self.fmu.fmi_version.startswith("3")
 
 
@@ -43,28 +47,26 @@ def load_components(
     components it gets back, so pass a dict it can clean up).
     """
     sc = scenario
+    from kneecosim.orchestration.guard import crash_guard
+
     components: dict[str, Component] = {}
     try:
-        for comp in sc.components.values():
-            path = _fmu_path(sc, comp.name, comp.fmu, resolve_fmu)
-            if path not in files:
-                try:
-                    files[path] = FmuFile(path)
-                except Exception as exc:  # noqa: BLE001 - fault boundary: any unreadable FMU
-                    reason = str(exc).removeprefix(f"{path}: ")  # an ArchiveError names it
-                    raise ScenarioError(
-                        f"{sc.where}: component '{comp.name}': cannot read FMU {path}: {reason}"
-                    ) from None
-            fmu = files[path]
+        for index, comp in enumerate(sc.components.values()):
+            path = fmu_path(sc, comp.name, comp.fmu, resolve_fmu)
+            fmu = read_fmu(sc, comp.name, path, files)
             step = comp.step if comp.step is not None else sc.step
             multiple = max(1, round(step / sc.step))
+            crash_guard.in_fmi_call(crash_guard.INSTANTIATING, index)  # named if it crashes
             try:
-                slave = Slave(fmu, comp.name)
+                slave = acquire(fmu, comp.name)  # new, or reused in a sweep worker
             except Exception as exc:  # noqa: BLE001 - fault boundary: foreign code instantiates
+                if isinstance(exc, OSError) and exc.errno in FULL:  # a full temporary folder
+                    raise
                 raise ScenarioError(
                     f"{sc.where}: component '{comp.name}': cannot instantiate {path.name}: {exc}"
                 ) from None
             components[comp.name] = Component(comp.name, fmu, slave, multiple)
+        crash_guard.STEP_CELL[1] = crash_guard.IN_LOADING
     except BaseException:
         for done in components.values():
             done.slave.free()
@@ -72,7 +74,23 @@ def load_components(
     return components
 
 
-def _fmu_path(sc: Scenario, name: str, reference: str, resolve_fmu: FmuResolver) -> Path:
+def read_fmu(sc: Scenario, name: str, path: Path, files: dict[Path, FmuFile]) -> FmuFile:
+    """Component ``name``'s FMU file read (once: ``files`` keeps it), or a one-line error."""
+    if path not in files:
+        try:
+            files[path] = FmuFile(path)
+        except Exception as exc:
+            if not is_unreadable_fmu(exc):
+                raise  # a bug of the master, not bad input
+            reason = str(exc).removeprefix(f"{path}: ")  # an ArchiveError names it
+            raise ScenarioError(
+                f"{sc.where}: component '{name}': cannot read FMU {path}: {reason}"
+            ) from None
+    return files[path]
+
+
+def fmu_path(sc: Scenario, name: str, reference: str, resolve_fmu: FmuResolver) -> Path:
+    """The FMU file of component ``name`` (a path in the scenario, or a name resolved)."""
     try:
         path = sc.resolve_fmu(reference) or resolve_fmu(reference)
     except ScenarioError as exc:
@@ -112,7 +130,10 @@ def check_value(loc: str, var: Variable, value: Any) -> Any:
     if var.kind == "real":
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ScenarioError(f"{loc}: expected a number, got {value!r}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise ScenarioError(f"{loc}: {value} does not fit a 64-bit float") from None
         if not math.isfinite(value):
             raise ScenarioError(f"{loc}: value {value} is not finite")
         _check_bounds(loc, var, value, "")

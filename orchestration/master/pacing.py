@@ -65,6 +65,7 @@ class Realtime:
 
     @property
     def paced(self) -> bool:
+        """The factor asks for pacing (it is not 0)."""
         return self.factor > 0
 
 
@@ -229,6 +230,7 @@ class Pacer:
 
     # -- what the summary says ------------------------------------------------------------------
     def lateness_us(self) -> np.ndarray:
+        """Each paced step's lateness, us, in step order."""
         return np.concatenate([np.asarray(a, dtype=float) for a in self._late_us])
 
     def write_lateness(self, path: Path, start_time: float) -> None:

@@ -82,6 +82,17 @@ def settling_time(spec: Metric, data: Arrays) -> float:
     return float(t[last + 1] - t0)
 
 
+def settling_time_final(spec: Metric, data: Arrays) -> float:
+    """Time after ``start`` from which the signal stays within ``band`` of its final value (the
+    control textbook's settling time: finite even where a steady-state error remains)."""
+    t, y, _ = _signals(spec, data)
+    outside = np.nonzero(np.abs(y - y[-1]) > spec.band)[0]
+    t0 = float(t[0]) if spec.start is None else spec.start
+    if outside.size == 0:
+        return 0.0
+    return float(t[outside[-1] + 1] - t0)
+
+
 def overshoot(spec: Metric, data: Arrays) -> float:
     """Largest excursion past the final reference, in the direction of the move (>= 0)."""
     t, y, ref = _signals(spec, data)
@@ -91,37 +102,45 @@ def overshoot(spec: Metric, data: Arrays) -> float:
 
 
 def rms_error(spec: Metric, data: Arrays) -> float:
+    """Root mean square of ``signal - reference`` over the run."""
     _, y, ref = _signals(spec, data)
     return float(np.sqrt(np.mean((y - _need_ref(spec, ref)) ** 2)))
 
 
 def max_abs_error(spec: Metric, data: Arrays) -> float:
+    """Largest ``|signal - reference|`` over the run."""
     _, y, ref = _signals(spec, data)
     return float(np.max(np.abs(y - _need_ref(spec, ref))))
 
 
 def final_error(spec: Metric, data: Arrays) -> float:
+    """``|signal - reference|`` at the last row."""
     _, y, ref = _signals(spec, data)
     return float(abs(y[-1] - _need_ref(spec, ref)[-1]))
 
 
 def maximum(spec: Metric, data: Arrays) -> float:
+    """Largest value of the signal."""
     return float(np.max(_signals(spec, data)[1]))
 
 
 def minimum(spec: Metric, data: Arrays) -> float:
+    """Smallest value of the signal."""
     return float(np.min(_signals(spec, data)[1]))
 
 
 def max_abs(spec: Metric, data: Arrays) -> float:
+    """Largest ``|signal|``."""
     return float(np.max(np.abs(_signals(spec, data)[1])))
 
 
 def mean(spec: Metric, data: Arrays) -> float:
+    """Mean of the signal over the rows."""
     return float(np.mean(_signals(spec, data)[1]))
 
 
 def final_value(spec: Metric, data: Arrays) -> float:
+    """Value of the signal at the last row."""
     return float(_signals(spec, data)[1][-1])
 
 
@@ -185,6 +204,7 @@ def ripple(spec: Metric, data: Arrays) -> float:
 
 KINDS: dict[str, Callable[[Metric, Arrays], float]] = {
     "settling_time": settling_time,
+    "settling_time_final": settling_time_final,
     "overshoot": overshoot,
     "rms_error": rms_error,
     "max_abs_error": max_abs_error,

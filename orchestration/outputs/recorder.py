@@ -16,6 +16,9 @@ from typing import Any
 
 import numpy as np
 
+#: Rows kept as Python lists before they are moved into the float array.
+_LIST_ROWS = 4096
+
 
 class RecordingError(OSError):
     """results.csv could not take another row (a full disk, a file-size limit): the run stops
@@ -32,11 +35,21 @@ class Recorder:
     """
 
     def __init__(
-        self, path: Path | None, names: list[str], flush_every: int = 500, keep: bool = True
+        self,
+        path: Path | None,
+        names: list[str],
+        flush_every: int = 500,
+        keep: bool = True,
+        expected_rows: int = 0,
     ) -> None:
         self.names = ["time", *names]
         self.rows: list[list[float]] = []  # in memory when ``keep`` (see ``limits``)
-        self._blocks: list[np.ndarray] = []  # rows kept before ``rows``, as float arrays
+        # rows kept before ``rows``, as one float array grown by doubling: 8 bytes per value
+        # (at most 16 with the room not yet used) instead of a Python float and its pointer
+        self._data = np.empty((0, len(self.names)))
+        self._n = 0  # rows in _data
+        self._expected = expected_rows  # rows the run should record: the first allocation
+        self._exact: bool | None = None  # rows that need object columns (text, big integers)
         self.count = 0  # rows recorded
         self._keep = keep
         self.path = path
@@ -45,7 +58,9 @@ class Recorder:
         self._text = False
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
-            self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+            # never through a link (run_folder refuses one before the run; this closes the race)
+            nofollow = getattr(os, "O_NOFOLLOW", 0)
+            self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | nofollow, 0o666)
             self._write((",".join(self.names) + "\n").encode())
 
     def _write(self, data: bytes) -> None:
@@ -66,6 +81,19 @@ class Recorder:
         self._size += len(data)
 
     def __call__(self, row: list) -> None:
+        """Record one row: append it to results.csv as one whole line (and keep it if asked).
+
+        Parameters
+        ----------
+        row : list
+            The time, then one value per recorded variable.
+
+        Raises
+        ------
+        RecordingError
+            When the row cannot be written (a full disk, a file size limit); the file keeps its
+            whole rows only.
+        """
         if not self.count:
             self._text = any(isinstance(v, str) for v in row)
         if self._fd is not None:
@@ -76,11 +104,13 @@ class Recorder:
         self.count += 1
         if self._keep:
             self.rows.append(row)
+            if len(self.rows) >= _LIST_ROWS:
+                self._flush_rows()
 
     @property
     def kept(self) -> int:
         """Rows kept in memory (0 when ``keep`` is off)."""
-        return len(self.rows) + sum(len(block) for block in self._blocks)
+        return len(self.rows) + self._n
 
     @property
     def streams(self) -> bool:
@@ -105,15 +135,33 @@ class Recorder:
         self.count += len(block)
         if self._keep:  # kept as an array (Python floats would cost ~50 ns each)
             self._flush_rows()
-            self._blocks.append(np.array(block, dtype=float))
+            self._append(np.asarray(block, dtype=float))
+
+    def _append(self, block: np.ndarray) -> None:
+        end = self._n + len(block)
+        if end > len(self._data):
+            rows = max(end, len(self._data) * 3 // 2, self._expected + 8 if not self._n else 0)
+            grown = np.empty((max(rows, 1024), len(self.names)))
+            grown[: self._n] = self._data[: self._n]
+            self._data = grown
+        self._data[self._n : end] = block
+        self._n = end
 
     def _flush_rows(self) -> None:
-        """The rows kept one by one so far, as a block (float rows only: the kernel's)."""
-        if self.rows:
-            self._blocks.append(np.array(self.rows, dtype=float))
+        """The rows kept one by one so far, into the float array (unless a row holds text or
+        an integer a float would round: those stay Python objects)."""
+        if not self.rows:
+            return
+        if self._exact is None:
+            self._exact = any(
+                isinstance(v, str) or (type(v) is int and abs(v) > 2**53) for v in self.rows[0]
+            )
+        if not self._exact:
+            self._append(np.array(self.rows, dtype=float))
             self.rows = []
 
     def close(self) -> None:
+        """Close results.csv."""
         if self._fd is not None:
             os.close(self._fd)
             self._fd = None
@@ -121,10 +169,11 @@ class Recorder:
     def arrays(self) -> dict[str, np.ndarray]:
         """One array per column: float, except String columns (object) and integers a float
         would round (int64 / uint64)."""
-        if self._blocks:
-            data = np.concatenate(
-                [*self._blocks, np.array(self.rows, dtype=float).reshape(-1, len(self.names))]
-            )
+        self._flush_rows()
+        if self._n:
+            data = self._data[: self._n]
+            if self.rows:  # rows of objects after float rows: cannot happen with one kind
+                data = np.concatenate([data, np.array(self.rows, dtype=float)])
             return {name: data[:, i] for i, name in enumerate(self.names)}
         if not self.rows:
             return {name: np.zeros(0) for name in self.names}
@@ -184,8 +233,10 @@ def write_summary(path: Path, summary: dict[str, Any]) -> None:
     (the run's exit status says what happened)."""
     text = json.dumps(_clean(summary), indent=2, default=str) + "\n"
     try:
+        from kneecosim.orchestration.outputs.run_folder import write_new_file
+
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text)
+        write_new_file(path, text)  # whole or not at all, and never through a link
     except OSError as exc:
         import sys
 

@@ -47,6 +47,7 @@ from kneecosim.orchestration.sweep.schema import (
     MAX_RUNS,
     Grid,
     Normal,
+    SensitivityTable,
     SweepFigure,
     SweepParameter,
     SweepSpec,
@@ -176,6 +177,7 @@ SECTIONS: list[tuple[str, list[tuple[type[BaseModel], str]]]] = [
             (Normal, "normal = {...}"),
             (Uniform, "uniform = {...}"),
             (SweepFigure, "[figure]"),
+            (SensitivityTable, "[sensitivity]"),
         ],
     ),
     ("Parameter files (`kneecosim run --params FILE`)", [(ParamsFile, "Top level")]),
@@ -226,6 +228,18 @@ def reference() -> str:
 
 
 def main(argv: list[str]) -> int:
+    """Write the scenario format reference to FILE, or with ``--check`` compare it.
+
+    Parameters
+    ----------
+    argv : list of str
+        ``[--check] FILE``.
+
+    Returns
+    -------
+    int
+        0 when written or current, 1 when ``--check`` finds it stale, 2 for a usage error.
+    """
     check = "--check" in argv
     paths = [a for a in argv if a != "--check"]
     if len(paths) != 1:

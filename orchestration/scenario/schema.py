@@ -133,20 +133,24 @@ class Scenario(FileModel):
         return self
 
     def model_post_init(self, context: Any) -> None:
+        """Keep the file the scenario was read from (pydantic's hook; ``context["path"]``)."""
         if isinstance(context, dict) and context.get("path") is not None:
             self._path = Path(context["path"])
 
     # -- what the master and runner read ------------------------------------------------------
     @property
     def path(self) -> Path | None:
+        """The scenario file, or None for a scenario made in memory."""
         return self._path
 
     @property
     def where(self) -> str:
+        """The scenario's file as error messages name it (``<scenario>`` for one made in memory)."""
         return str(self._path) if self._path else "<scenario>"
 
     @property
     def name(self) -> str:
+        """The run's name: the case's name, else ``[simulation] name``, else the file's stem."""
         if self._run_name:
             return self._run_name
         if self.simulation.name:
@@ -155,35 +159,43 @@ class Scenario(FileModel):
 
     @property
     def description(self) -> str:
+        """``[simulation] description``."""
         return self.simulation.description
 
     @property
     def start_time(self) -> float:
+        """``[simulation] start_time``, s."""
         return self.simulation.start_time
 
     @property
     def stop_time(self) -> float:
+        """``[simulation] stop_time``, s."""
         return self.simulation.stop_time
 
     @property
     def step(self) -> float:
+        """``[simulation] step``: the base communication step, s."""
         return self.simulation.step
 
     @property
     def algorithm(self) -> str:
+        """``[simulation] algorithm``: ``"gauss-seidel"`` or ``"jacobi"``."""
         return self.simulation.algorithm
 
     @property
     def output_interval(self) -> float:
+        """The interval between recorded rows, s (the step unless ``output_interval`` is given)."""
         interval = self.simulation.output_interval
         return self.simulation.step if interval is None else interval
 
     @property
     def step_timeout(self) -> float | None:
+        """``[simulation] step_timeout``: the longest one doStep may take, s (None: no limit)."""
         return self.simulation.step_timeout
 
     @property
     def order(self) -> list[str] | None:
+        """``[simulation] order``: the instances' stepping order, or None for the master's own."""
         return self.simulation.order
 
     def resolve_fmu(self, reference: str) -> Path | None:
@@ -229,6 +241,13 @@ def _check_times(sc: Scenario) -> None:
             f"simulation: stop_time - start_time = {duration:.12g} s must be a whole number "
             f"(1 to {MAX_STEPS:.0e}) of the step {step} s"
         )
+    spacing = math.ulp(max(abs(start), abs(stop)))
+    if spacing > 1e-3 * step:
+        raise fail(
+            f"simulation: time stamps near {max(abs(start), abs(stop)):.6g} s are {spacing:.3g} s "
+            f"apart as floating-point numbers, too coarse for the step {step} s (the times of "
+            "the rows would repeat); start the run nearer to 0"
+        )
     interval = sc.output_interval
     if steps_in(interval, step) is None or steps_in(duration, interval) is None:
         raise fail(
@@ -249,9 +268,37 @@ def _check_times(sc: Scenario) -> None:
                 f"components.{name}.step {comp.step} s does not divide the run "
                 f"({duration:.12g} s): its last step would overshoot the stop time"
             )
+    set_at: dict[tuple[float, str], int] = {}
     for ev in sc.events:
-        if not start <= ev.time <= stop:
-            raise fail(f"events: the event at t={ev.time} s is outside the run [{start}, {stop}] s")
+        if not start <= ev.time < stop:
+            raise fail(
+                f"events: the event at t={ev.time} s is outside the run [{start}, {stop}) s "
+                "(an event at the stop time would never act)"
+            )
+        for key in ev.values:
+            comp = sc.components.get(key.split(".", 1)[0])
+            h = comp.step if comp is not None and comp.step is not None else step
+            if ev.time > start and steps_in(ev.time - start, h) is None:
+                raise fail(
+                    f"events: the event at t={ev.time} s setting {key} is not on its instance's "
+                    f"step grid (start_time {start} s + a whole number of steps of {h} s); the "
+                    "master would apply it only at the next communication point"
+                )
+            at = (round((ev.time - start) / step), key)
+            if at in set_at:
+                raise fail(f"events: two events at t={ev.time} s set {key}; only one value can act")
+            set_at[at] = 1
+    for i, m in enumerate(sc.metrics):
+        if (m.start is not None and m.start > stop) or (m.end is not None and m.end < start):
+            raise fail(
+                f"metrics[{i}] ({m.name}): its window "
+                + (
+                    f"starts at {m.start} s, after"
+                    if m.start is not None and m.start > stop
+                    else f"ends at {m.end} s, before"
+                )
+                + f" the run [{start}, {stop}] s: it would hold no sample"
+            )
 
 
 def _instance(sc: Scenario, ref: str, what: str) -> None:
@@ -278,12 +325,22 @@ def _check_names(sc: Scenario) -> None:
     for ev in sc.events:
         for key in ev.values:
             _instance(sc, key, f"events: the event at t={ev.time} s sets")
+    from kneecosim.orchestration.outputs.run_folder import portable_name_problem
+
     names = [c.name for c in sc.cases]
     for i, case in enumerate(sc.cases):
         if names.index(case.name) != i:
             raise fail(f"cases[{i}].name: case '{case.name}' is declared twice")
+        problem = portable_name_problem(case.name, names[:i])
+        if problem:
+            raise fail(f"cases[{i}].name: '{case.name}' {problem}: it names the case's folder")
         for key in case.set:
             _instance(sc, key, f"cases[{i}].set")
+    for i, crit in enumerate(sc.criteria):
+        unknown = [n for n in crit.cases or [] if n not in names]
+        if unknown:
+            known = ", ".join(names) if names else "the scenario has no [[cases]]"
+            raise fail(f"criteria[{i}].cases: no case {', '.join(map(repr, unknown))} ({known})")
     if sc.record is not None:
         for i, ref in enumerate(sc.record):
             _instance(sc, ref, f"record[{i}]")

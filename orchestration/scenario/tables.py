@@ -90,13 +90,16 @@ class Connection(FileModel):
 
     @property
     def source_instance(self) -> str:
+        """The instance the connection reads from."""
         return self.source.split(".", 1)[0]
 
     @property
     def target_instance(self) -> str:
+        """The instance the connection writes to."""
         return self.target.split(".", 1)[0]
 
     def __str__(self) -> str:
+        """The connection as a scenario file writes it, ``"a.y -> b.u"``."""
         return f"{self.source} -> {self.target}"
 
 
@@ -134,6 +137,7 @@ class Case(FileModel):
 
     @property
     def display(self) -> str:
+        """The case's label, else its name."""
         return self.label if self.label is not None else self.name
 
 
@@ -161,6 +165,10 @@ class Panel(FileModel):
             value = getattr(self, key)
             if isinstance(value, list) and len(value) != n:
                 raise fail(f"{key} has {len(value)} entries for {n} signals")
+        scales = self.scale if isinstance(self.scale, list) else [self.scale]
+        for factor in scales:
+            if factor == 0 or abs(factor) > 1e12:
+                raise fail(f"scale {factor}: a unit factor must be non-zero and at most 1e12")
         stray = [s for s in self.shared if s not in self.signals]
         if stray:
             raise fail(f"shared {', '.join(stray)} is not among the panel's signals")
@@ -176,6 +184,7 @@ class Plot(FileModel):
 
     @property
     def signals(self) -> list[str]:
+        """Every signal the figure's panels plot, in panel order."""
         return [s for p in self.panels for s in p.signals]
 
     def layout(self) -> dict[str, Any]:

@@ -5,26 +5,56 @@ from __future__ import annotations
 import os
 import shutil
 import sys
+import tempfile
 import uuid
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from kneecosim.errors import UsageError
-from kneecosim.orchestration.sweep.tasks import CaseTask, _failed_row, run_case
+from kneecosim.orchestration.sweep.tasks import CaseTask, _failed_row, _finished, run_case
 
 
 def run_here(tasks: list[CaseTask], progress: bool, records: dict[str, dict[str, Any]]) -> bool:
-    """``workers = 0``: the runs one after another in this process, no Dask (debugging, and the
-    baseline of bench/sweep_speedup.py)."""
+    """``workers = 0``: the runs one after another, no Dask (debugging, and the baseline of
+    bench/sweep_speedup.py), in one supervised child reusing its instances: an FMU that crashes
+    ends the child, not the caller; the runs finished before it are kept, the others are failed
+    rows retried next time."""
     from tqdm import tqdm
 
+    from kneecosim.orchestration.guard import crash_guard
+    from kneecosim.orchestration.master.instances import reusing_instances
+
+    def every_run() -> dict[str, dict[str, Any]]:
+        done: dict[str, dict[str, Any]] = {}
+        with reusing_instances():  # the instances the runs reuse are freed at the end
+            for task in tqdm(tasks, unit="run", desc="sweep", disable=not progress):
+                done[task.run_id] = run_case(task)
+        return done
+
     try:
-        for task in tqdm(tasks, unit="run", desc="sweep", disable=not progress):
-            records[task.run_id] = run_case(task)
+        records.update(crash_guard.call_supervised(every_run))
     except KeyboardInterrupt:
+        _from_disk(tasks, records, None)
         return False
+    except crash_guard.ChildEnded as ended:
+        _from_disk(tasks, records, f"the sweep's process died with a run: {ended}")
     return True
+
+
+def _from_disk(tasks: list[CaseTask], records: dict[str, dict[str, Any]], reason: str | None):
+    """The records of the runs finished on disk; the others failed with ``reason`` (not kept:
+    retried next time), or left out (pending) when ``reason`` is None."""
+    for task in tasks:
+        record = _finished(Path(task.run_dir), task.fingerprint)
+        if record is not None:
+            records[task.run_id] = record
+        elif reason is not None:
+            records[task.run_id] = {
+                "run_id": task.run_id,
+                "row": _failed_row(task, reason),
+                "persisted": False,
+            }
 
 
 def _sees(folder: str) -> bool:
@@ -39,11 +69,34 @@ _MAX_HANDSHAKE_BYTES = 1 << 20
 
 
 def handshake_timeout() -> float:
+    """How long a ``--scheduler`` may take to answer with a Dask handshake, s.
+
+    Returns
+    -------
+    float
+        ``KNEECOSIM_SCHEDULER_TIMEOUT`` when it is a number in (0, 30], else the default.
+    """
     try:
         value = float(os.environ.get("KNEECOSIM_SCHEDULER_TIMEOUT", HANDSHAKE_TIMEOUT))
     except ValueError:
         value = HANDSHAKE_TIMEOUT
     return value if 0 < value <= 30 else HANDSHAKE_TIMEOUT
+
+
+def scheduler_address(scheduler: str) -> tuple[str, int] | None:
+    """(host, port) of a tcp:// scheduler address (None for another scheme, left to Dask);
+    a one-line UsageError when it is not one (checked before a sweep writes anything)."""
+    scheme, _, rest = scheduler.rpartition("://")
+    if scheme not in ("", "tcp"):
+        return None
+    host, _, port_text = rest.rpartition(":")
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise UsageError(f"--scheduler {scheduler}: expected tcp://HOST:PORT") from None
+    if not 0 < port < 65536:
+        raise UsageError(f"--scheduler {scheduler}: port {port} is not a TCP port (1-65535)")
+    return host.strip("[]") or "127.0.0.1", port
 
 
 def probe_scheduler(scheduler: str, timeout: float) -> None:
@@ -57,15 +110,10 @@ def probe_scheduler(scheduler: str, timeout: float) -> None:
     import socket
     import struct
 
-    scheme, _, rest = scheduler.rpartition("://")
-    if scheme not in ("", "tcp"):
+    address = scheduler_address(scheduler)
+    if address is None:
         return
-    host, _, port_text = rest.rpartition(":")
-    try:
-        port = int(port_text)
-    except ValueError:
-        raise UsageError(f"--scheduler {scheduler}: expected tcp://HOST:PORT") from None
-    host = host.strip("[]") or "127.0.0.1"
+    host, port = address
     try:
         with socket.create_connection((host, port), timeout=timeout) as conn:
             conn.settimeout(timeout)
@@ -131,8 +179,11 @@ def dispatch(
     from dask.distributed import Client, LocalCluster, as_completed
     from tqdm import tqdm
 
+    from kneecosim.orchestration.master.fmu_file import remove_extracted
+
     runs_dir = Path(tasks[0].run_dir).parent
     cluster = None
+    scratch = ""
     quiet = _DaskLogToFile(runs_dir.parent / "dask.log")
     if scheduler:
         client = _connect(Client, scheduler, runs_dir)
@@ -147,13 +198,16 @@ def dispatch(
         # worker (killing it too); it and every run that shared the worker are retried below,
         # each in its own process.
         method = "fork" if sys.platform.startswith("linux") else "spawn"
-        settings = {
+        settings: dict[str, Any] = {
             "distributed.worker.multiprocessing-method": method,
             "distributed.scheduler.allowed-failures": 0,
         }
         quiet.start()
+        scratch = tempfile.mkdtemp(prefix="kneecosim_dask_")  # Dask's scratch space, removed
+        settings["temporary-directory"] = scratch
         with dask.config.set(settings):
             cluster = LocalCluster(
+                local_directory=scratch,
                 n_workers=n,
                 threads_per_worker=1,
                 processes=True,
@@ -203,9 +257,15 @@ def dispatch(
         client.cancel(futures)
         return False
     finally:
+        if cluster is not None:  # our workers: their extracted FMUs go with them
+            try:
+                client.run(remove_extracted)
+            except Exception:  # noqa: BLE001 - a worker already gone took its folders along
+                pass
         client.close()
         if cluster is not None:
             cluster.close()
+            shutil.rmtree(scratch, ignore_errors=True)
             for stale in runs_dir.glob(".*.tmp-*"):  # runs cut short when the workers ended
                 shutil.rmtree(stale, ignore_errors=True)
         quiet.stop()

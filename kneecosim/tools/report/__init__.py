@@ -22,7 +22,7 @@ __all__ = ["register", "run_report"]
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from kneecosim.app.options import make_output_folder
+    from kneecosim.app.options import claim_output_folder, make_output_folder
     from kneecosim.errors import UsageError
     from kneecosim.resources import scenarios_dir
     from kneecosim.tools.report.registry import load_registry
@@ -35,12 +35,15 @@ def _cmd_report(args: argparse.Namespace) -> int:
         raise UsageError(f"--only: {exc}") from None
     out = Path(args.out)
     make_output_folder(out)
+    claim_output_folder(out)  # one report (or run) at a time in this tree
 
     def log(text: str) -> None:
         if not args.quiet:
             print(f"report: {text}", file=sys.stderr, flush=True)
 
-    summary = run_report(out, only, args.build_dir, args.scenarios, args.bench_repeat, log)
+    summary = run_report(
+        out, only, args.build_dir, args.scenarios, args.bench_repeat, log, args.sensitivity
+    )
     n = len(summary["checks"])
     print(
         f"report: {summary['passed']} of {n} criteria pass, {len(summary['failed'])} fail, "
@@ -74,6 +77,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=int,
         default=3,
         help="best of N for the master-overhead measurement (default 3)",
+    )
+    p.add_argument(
+        "--sensitivity",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="a sensitivity sweep's output folder (its sensitivity.json): a section of indices "
+        "(repeatable)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=_cmd_report)

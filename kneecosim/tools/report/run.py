@@ -95,6 +95,7 @@ class ReportContext:
 
 def execute_run(spec: RunSpec, ctx: ReportContext, out: Path, figure: bool) -> RunResult:
     """One ``run_scenario`` call; a failure is recorded, never raised."""
+    from kneecosim.orchestration.guard import crash_guard
     from kneecosim.orchestration.runner import run_scenario
     from kneecosim.orchestration.scenario.schema import apply_overrides, load_scenario
 
@@ -105,8 +106,16 @@ def execute_run(spec: RunSpec, ctx: ReportContext, out: Path, figure: bool) -> R
         chosen = [c for c in scenario.cases if c.name in spec.cases]
         scenario = scenario.model_copy(update={"cases": chosen})
     error = None
-    try:
-        summary = run_scenario(scenario, folder, ctx.resolve, dict(spec.overrides), figure=figure)
+    try:  # in a supervised child: an FMU that crashes fails this run, not the report
+        summary = crash_guard.call_supervised(
+            lambda: run_scenario(scenario, folder, ctx.resolve, dict(spec.overrides), figure=figure)
+        )
+    except crash_guard.ChildEnded:
+        try:
+            summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            summary = {"status": "failed", "message": "the run's process crashed"}
+        error = str(summary.get("message"))
     except Exception as exc:  # noqa: BLE001 - shown as FAIL in the report
         error = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
         summary = {"status": "failed", "message": error}
@@ -247,13 +256,16 @@ def run_report(
     scenarios: Path | None = None,
     bench_repeat: int = 3,
     log: Callable[[str], None] = lambda s: None,
+    sensitivity: list[Path] = (),
 ) -> dict[str, Any]:
-    """Run the selected experiments (all by default), write index.html and report.json."""
+    """Run the selected experiments (all by default), write index.html and report.json;
+    ``sensitivity``: sweep folders whose sensitivity.json gets a section each."""
     from kneecosim.app.resolve import fmu_resolver
     from kneecosim.resources import scenarios_dir
     from kneecosim.tools.report.analysis import analyse
     from kneecosim.tools.report.figures import experiment_figure
     from kneecosim.tools.report.render import render
+    from kneecosim.tools.report.sensitivity import sensitivity_section
 
     t_start, started, load_at_start = time.perf_counter(), datetime.now(UTC), None
     load_at_start = os.getloadavg()
@@ -313,7 +325,8 @@ def run_report(
             }
         )
     total = time.perf_counter() - t_start
-    page = render(sections, ctx, started, total, build_time, fmus, load_at_start)
+    extra = [sensitivity_section(Path(folder)) for folder in sensitivity]
+    page = render(sections, ctx, started, total, build_time, fmus, load_at_start, extra)
     (out / "index.html").write_text(page, encoding="utf-8")
     table = report_json(sections)
     (out / "report.json").write_text(json.dumps(table, indent=1) + "\n", encoding="utf-8")
