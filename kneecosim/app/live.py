@@ -7,10 +7,12 @@ line (the scenario, the instance, the stream and how long it waited), not a fail
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from kneecosim.errors import UsageError
-from kneecosim.orchestration.scenario.schema import Scenario, apply_overrides
+
+if TYPE_CHECKING:  # the schema loads only for a run (quick commands stay quick)
+    from kneecosim.orchestration.scenario.schema import Scenario
 
 INLET_FMUS = ("LslInlet",)
 
@@ -25,6 +27,7 @@ Inlet = tuple[str, str, str, float]
 def inlet_streams(scenario: Scenario, overrides: dict[str, Any]) -> list[Inlet]:
     """(instance, stream name, stream type, wait) of every LSL inlet, in each case's values."""
     from kneecosim.fmus.lsl_inlet import LslInlet
+    from kneecosim.orchestration.scenario.schema import apply_overrides
 
     defaults = {v.name: v.start for v in LslInlet.VARIABLES}
     variants = [apply_overrides(scenario, case.set) for case in scenario.cases] or [scenario]

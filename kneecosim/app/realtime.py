@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import argparse
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from kneecosim.errors import UsageError
-from kneecosim.orchestration.master.pacing import Realtime
-from kneecosim.orchestration.scenario.schema import Scenario
+
+if TYPE_CHECKING:  # the schema and the master load only for a run (quick commands stay quick)
+    from kneecosim.orchestration.master.pacing import Realtime
+    from kneecosim.orchestration.scenario.schema import Scenario
 
 
 def add_realtime_arguments(parser: argparse.ArgumentParser) -> None:
@@ -62,6 +64,8 @@ def realtime_from_arguments(args: Any) -> Realtime | None:
         raise UsageError(f"--sched-fifo {args.sched_fifo}: a priority from 1 to 99")
     if factor == 0:
         return None
+    from kneecosim.orchestration.master.pacing import Realtime
+
     return Realtime(factor, args.sched_fifo, bool(args.lock_memory))
 
 
