@@ -7,7 +7,7 @@ import statistics
 
 import numpy as np
 
-from kneecosim.tools.report.checks import Check, Row, fmt
+from kneecosim.tools.report.checks import Check, Row, fill_note, fmt
 from kneecosim.tools.report.run import Results
 
 DEG = 180.0 / math.pi
@@ -80,9 +80,10 @@ def _fes_models(r: Results) -> tuple[list[Row], list[Check]]:
             "contraction-relaxation cycle at the 25 Hz pulse rate (no number)",
             f"pulse ripple (median peak to peak per pulse period, 1-4 s): original "
             f"{fmt(ripple.get('full'), 'N')}, simplified {fmt(ripple.get('simplified'), 'N')}",
-            "the force minus its moving average over one pulse period; docs/physics.md §2 expected "
-            "40-70 N, parameters.py (DEMAR_STRONG_RIPPLE) explains the ~6 N of U_r = 1.33/s; "
-            "no agreed bound",
+            "the force minus its moving average over one pulse period; its size follows from "
+            "the relaxation rate U_r = 1.33/s between pulses (docs/physics.md §2; parameters.py "
+            "DEMAR_STRONG_RIPPLE is a faster-relaxing preset)",
+            "fes_models.force_ripple*",
         ),
     ]
     return rows, []
@@ -262,7 +263,7 @@ def _fes_mismatch(r: Results) -> tuple[list[Row], list[Check]]:
                 f"{fmt(c.metrics.get('final_drift_deg'), 'deg')} over 7-10 s"
                 if c.status == "ok"
                 else "not measured",
-                notes.get(c.name)
+                fill_note(notes.get(c.name), c.metrics)
                 or "each parameter 20 % off (Table 4's spread is 2-13 %). The mark is whether it "
                 "settles (drift) with its command in bounds, not where: the paper's law has no "
                 "integral action, so a gravity mismatch (mass, centre of gravity) settles off "
