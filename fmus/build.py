@@ -37,8 +37,17 @@ ADAPTERS: dict[str, str] = {
     "Wearer": "wearer:Wearer",
     "OrthosisEncoder": "orthosis_hardware:OrthosisEncoder",
     "OrthosisMotor": "orthosis_hardware:OrthosisMotor",
+    "LslInlet": "lsl_inlet:LslInlet",  # live signals (Lab Streaming Layer)
+    "LslOutlet": "lsl_outlet:LslOutlet",
     "KneeJointC": "knee_joint:KneeJoint",  # native C (NATIVE_SOURCES), KneeJoint's interface
 }
+
+#: Blocks that need something live to initialise (the inlet: its LSL stream); the tests that
+#: cycle every FMU alone leave them out, tests/test_live.py runs them against a real stream.
+LIVE_FMUS: dict[str, str] = {"LslInlet": "needs a live LSL stream to initialise"}
+
+#: Blocks with no native twin, by design: they talk Lab Streaming Layer through pylsl.
+NO_NATIVE_TWIN = ("LslInlet", "LslOutlet")
 
 #: Native C FMUs: name -> C source in fmus/native/; its interface is its ADAPTERS entry's Vars.
 NATIVE_SOURCES: dict[str, str] = {"KneeJointC": "knee_joint.c"}
@@ -65,6 +74,8 @@ def build_options(cls: type) -> dict[str, bool]:
     sampled controller) says it cannot handle a variable communication step."""
     options = dict(BUILD_OPTIONS)
     options["canHandleVariableCommunicationStepSize"] = bool(getattr(cls, "VARIABLE_STEP", True))
+    if not getattr(cls, "FMU_STATE", True):  # a live block cannot go back in time
+        options["canGetAndSetFMUstate"] = options["canSerializeFMUstate"] = False
     return options
 
 

@@ -60,6 +60,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "kneecosim.tools.catalogue:register",
         "variables of an FMU, or components and connections of a scenario",
     ),
+    "stream": (
+        "kneecosim.tools.stream:register",
+        "replay a recording (UCI, or a CSV with a time column) as a live LSL stream",
+    ),
 }
 
 #: Further modules that add sub-commands with ``register(subparsers)``, imported every time

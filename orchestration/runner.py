@@ -15,6 +15,7 @@ from kneecosim.orchestration.guard import crash_guard
 from kneecosim.orchestration.guard.limits import expected_rows, plan_recording
 from kneecosim.orchestration.master.loading import FmuResolver
 from kneecosim.orchestration.master.outcome import RunResult
+from kneecosim.orchestration.master.pacing import Realtime
 from kneecosim.orchestration.master.system import System
 from kneecosim.orchestration.master.wiring import check_without_instantiating
 from kneecosim.orchestration.outputs.formats import describe_columns, write_outputs
@@ -89,6 +90,7 @@ def _summary(scenario: Scenario, system: System, result: RunResult, rows: int) -
         else None,
         "fmu_step_wall_time": result.step_wall_time,
         "stepping": dict(system.stepping),
+        **({"realtime": system.realtime_summary} if system.realtime_summary else {}),
         "warnings": [
             f"input {n} is not connected and has no start value" for n in system.unconnected_inputs
         ],
@@ -143,6 +145,7 @@ def run_single(
     abandon_hung_steps: bool = False,
     output_format: str = "csv",
     stepping: str = "auto",
+    realtime: Realtime | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Run one scenario; return (summary, recorded arrays). Writes into out_dir if given.
 
@@ -157,7 +160,7 @@ def run_single(
     """
     # before the FMUs load: a crash while instantiating one names it, and leaves a summary
     crash_guard.announce_run(scenario, out_dir, [], list(scenario.components), False)
-    system = System(scenario, resolve_fmu, stepping=stepping)
+    system = System(scenario, resolve_fmu, stepping=stepping, realtime=realtime)
     try:
         missing = system.unconnected_inputs
         if missing:
@@ -209,6 +212,8 @@ def run_single(
             metric_error = ScenarioError(f"{scenario.where}: metrics/criteria: {exc}")
             summary["metrics_error"] = str(metric_error)
     if out_dir is not None:
+        if system.pacer is not None:
+            system.pacer.write_lateness(out_dir / "lateness.csv", scenario.start_time)
         write_summary(out_dir / "summary.json", summary)
         crash_guard.announce_done(out_dir)
     if metric_error is not None:
@@ -227,10 +232,11 @@ def run_scenario(
     output_format: str = "csv",
     figure_formats: tuple[str, ...] = (),
     stepping: str = "auto",
+    realtime: Realtime | None = None,
 ) -> dict[str, Any]:
     """Run a scenario, or each of its ``[[cases]]`` into ``out_dir/<case>/``; draw the figure
     (``figure.png``, plus ``figure.svg`` / ``figure.pdf`` for each of ``figure_formats``);
-    ``stepping`` as for :func:`run_single`."""
+    ``stepping`` and ``realtime`` as for :func:`run_single`."""
     overrides = overrides or {}
     wall0 = time.perf_counter()
     planned = case_scenarios(scenario, overrides)
@@ -245,7 +251,7 @@ def run_scenario(
             out_dir,
             resolve_fmu,
             wall0,
-            (progress, abandon_hung_steps, output_format, stepping),
+            (progress, abandon_hung_steps, output_format, stepping, realtime),
             figure,
             figure_formats,
         )
@@ -274,16 +280,14 @@ def _run_planned(
     out_dir: Path,
     resolve_fmu: FmuResolver,
     wall0: float,
-    options: tuple[bool, bool, str, str],
+    options: tuple[bool, bool, str, str, Realtime | None],
     figure: bool,
     figure_formats: tuple[str, ...],
 ) -> dict[str, Any]:
-    progress, abandon_hung_steps, output_format, stepping = options
+    progress, abandon_hung_steps, output_format, stepping, realtime = options
     if not scenario.cases:
         sc = planned[None]
-        summary, data = run_single(
-            sc, out_dir, resolve_fmu, progress, abandon_hung_steps, output_format, stepping
-        )
+        summary, data = run_single(sc, out_dir, resolve_fmu, *options)
         ok = summary["status"] in ENDED_NORMALLY
         runs = [(sc.name, data)] if ok or len(data["time"]) > 1 else []
     else:
@@ -291,15 +295,7 @@ def _run_planned(
         for case in scenario.cases:
             sc = planned[case.name]
             try:
-                case_summary, data = run_single(
-                    sc,
-                    out_dir / case.name,
-                    resolve_fmu,
-                    progress,
-                    abandon_hung_steps,
-                    output_format,
-                    stepping,
-                )
+                case_summary, data = run_single(sc, out_dir / case.name, resolve_fmu, *options)
             except OSError as exc:  # --out became unwritable between cases: a failed run
                 reason = f"cannot write into {out_dir / case.name}: {exc.strerror or exc}"
                 case_summary = {"scenario": sc.name, "status": "failed", "message": reason}
