@@ -23,13 +23,14 @@ from pathlib import Path
 import fmpy
 import pytest
 
-from kneecosim.fmus.build import ADAPTERS, NATIVE_SOURCES, build_fmu
+from kneecosim.fmus.build import ADAPTERS, LIVE_FMUS, NATIVE_SOURCES, build_fmu
 from kneecosim.fmus.native_fmu import find_compiler, fmi_headers_dir
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 
 HOSTS = Path(__file__).resolve().parent / "c_hosts"
-PYTHON_FMUS = sorted(n for n in ADAPTERS if n not in NATIVE_SOURCES)
+# an FMU that needs a live stream to initialise (LIVE_FMUS) cannot run the life cycle alone
+PYTHON_FMUS = sorted(n for n in ADAPTERS if n not in NATIVE_SOURCES and n not in LIVE_FMUS)
 NATIVE_FMUS = sorted(NATIVE_SOURCES)
 
 
